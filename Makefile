@@ -1,0 +1,38 @@
+# Quick start: `make demo` and `make test` (each sets up .venv first when needed).
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+
+.PHONY: setup demo test test-fast bench bags render clean help
+
+help:
+	@echo "make demo   - set up if needed, run bubble_demo on the default scene (writes out/demo.rrd)"
+	@echo "make test   - set up if needed, run the whole test suite"
+	@echo "make bench  - print the film and input benchmarks"
+	@echo "make bags   - regenerate the recordings in bags/"
+	@echo "make render - render PNG pictures of the paper scenes into docs/img/"
+
+setup:
+	@bash scripts/setup_env.sh
+
+demo: setup
+	$(VENV)/bin/bubble_demo
+
+test: setup
+	$(PY) -m pytest -q tests
+
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow" tests
+
+bench: setup
+	$(VENV)/bin/bench_film
+	$(VENV)/bin/bench_input
+
+bags: setup
+	$(VENV)/bin/bubble_make_bags
+
+render: setup
+	$(VENV)/bin/bubble_render
+
+clean:
+	rm -rf build out .pytest_cache

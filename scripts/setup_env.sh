@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Create or refresh .venv: pinned wheels, the messages of msg/ built with rosidl, the package editable.
+# Idempotent: a stamp of the inputs' hashes skips the work when nothing changed (about 0.1 s).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+VENV=${BUBBLE_VENV:-$ROOT/.venv}
+STAMP=$VENV/.bubble_ros_stamp
+
+want_stamp() {
+  cat requirements.txt setup.py interfaces/bubble_ros_msgs/CMakeLists.txt interfaces/bubble_ros_msgs/package.xml msg/*.msg \
+    | sha256sum | cut -d' ' -f1
+}
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$(want_stamp)" ] && [ -x "$VENV/bin/python" ]; then
+  exit 0
+fi
+
+if [ "$(uname -m)" != "x86_64" ]; then
+  echo "setup: the ROS 2 Jazzy PyPI wheels are built for x86_64 only; this machine is $(uname -m)." >&2
+  exit 1
+fi
+pick_python() {
+  for cand in ${PYTHON:-} python3.11 python3.12 python3.10 python3.13 python3.14 python3; do
+    command -v "$cand" >/dev/null 2>&1 || continue
+    if "$cand" -c 'import sys; sys.exit(0 if (3, 10) <= sys.version_info[:2] <= (3, 14) else 1)' 2>/dev/null \
+       && "$cand" -c 'import venv, ensurepip' 2>/dev/null; then
+      echo "$cand"; return 0
+    fi
+  done
+  return 1
+}
+if [ ! -x "$VENV/bin/python" ]; then
+  PY=$(pick_python) || {
+    echo "setup: need Python 3.10-3.14 with venv+ensurepip (the Jazzy wheels support those); found none." >&2
+    echo "       install one (e.g. apt-get install python3.11-venv) or set PYTHON=/path/to/python3.x" >&2
+    exit 1
+  }
+  echo "setup: creating $VENV with $PY ($("$PY" --version))"
+  "$PY" -m venv "$VENV"
+fi
+echo "setup: installing pinned wheels (requirements.txt)"
+"$VENV/bin/python" -m pip install --quiet --upgrade pip >/dev/null
+"$VENV/bin/python" -m pip install --quiet -r requirements.txt
+
+echo "setup: building messages (interfaces/bubble_ros_msgs, msg/*.msg) with rosidl"
+BUILD=$ROOT/build/bubble_ros_msgs
+rm -rf "$BUILD"; mkdir -p "$BUILD"
+(
+  cd "$BUILD"
+  export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV PATH=$VENV/bin:$PATH
+  cmake "$ROOT/interfaces/bubble_ros_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VENV/bin/python" \
+    -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release >cmake.log 2>&1 || { tail -40 cmake.log >&2; exit 1; }
+  make -j"$(nproc)" >make.log 2>&1 || { tail -40 make.log >&2; exit 1; }
+  make install >install.log 2>&1 || { tail -40 install.log >&2; exit 1; }
+)
+echo "setup: installing bubble_ros (editable)"
+"$VENV/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e .
+"$VENV/bin/python" -c 'import rclpy, bubble_ros_msgs.msg, bubble_ros' || { echo "setup: import check failed" >&2; exit 1; }
+want_stamp > "$STAMP"
+echo "setup: ready ($VENV)"

@@ -1,0 +1,44 @@
+"""ament_python package of bubble_ros (also installable with pip; scripts/setup_env.sh does that)."""
+from glob import glob
+from os.path import isfile
+
+from setuptools import find_packages, setup
+
+PACKAGE = "bubble_ros"
+
+CONSOLE_SCRIPTS = [
+    "skeleton_publisher = bubble_ros.nodes.skeleton_publisher:main",
+    "stabilizer = bubble_ros.nodes.stabilizer:main",
+    "simulator = bubble_ros.nodes.simulator:main",
+    "visualizer = bubble_ros.nodes.visualizer:main",
+    "bag_recorder = bubble_ros.nodes.bag_recorder:main",
+    "bag_player = bubble_ros.nodes.bag_player:main",
+    "bubble_demo = bubble_ros.apps.bubble_demo:main",
+    "bubble_replay = bubble_ros.apps.bubble_replay:main",
+    "bubble_make_bags = bubble_ros.apps.make_bags:main",
+    "bubble_render = bubble_ros.apps.render_scenes:main",
+    "bench_film = bubble_ros.apps.bench_film:main",
+    "bench_input = bubble_ros.apps.bench_input:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["tests", "tests.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/scenes", glob("config/scenes/*.yaml")),
+        (f"share/{PACKAGE}/msg", glob("msg/*.msg")),
+        (f"share/{PACKAGE}/bags", [p for p in glob("bags/*") if isfile(p)]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="bubble_ros engineers",
+    maintainer_email="bubble-ros@example.org",
+    description="Interactive giant soap bubbles: skeleton tracking -> wand stabilizer -> soap-film simulator -> Rerun.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)
