@@ -17,6 +17,10 @@ CONSOLE_SCRIPTS = [
     "bubble_replay = bubble_ros.apps.bubble_replay:main",
     "bubble_make_bags = bubble_ros.apps.make_bags:main",
     "bubble_render = bubble_ros.apps.render_scenes:main",
+    "bubble_render_demo = bubble_ros.render.demo:main",
+    "bubble_rerun_rate = bubble_ros.viz.data_rate:main",
+    "bubble_render_bag = bubble_ros.viz.from_bag:main_render",
+    "bubble_bag_to_rrd = bubble_ros.viz.from_bag:main_rrd",
     "bench_film = bubble_ros.apps.bench_film:main",
     "bench_input = bubble_ros.apps.bench_input:main",
 ]

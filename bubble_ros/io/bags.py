@@ -1,0 +1,503 @@
+"""rosbag2 MCAP bags without rclpy: typestore from msg/*.msg, a crash-safe writer, a recovering reader.
+
+The writer closes an MCAP chunk and flushes the file at least every `flush_period_s` (default 0.5 s),
+so a recorder killed with SIGKILL loses at most that much; metadata.yaml is written at close only.
+The reader scans the MCAP records in file order, so it opens bags with no metadata.yaml and no
+footer; `reindex` turns such a bag back into a complete one that ros2 bag / rosbags can open.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass
+from enum import Enum
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.writer import CompressionType, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from bubble_ros.io.errors import BagError
+
+MSG_PACKAGE = "bubble_ros_msgs"
+MSG_DIR_ENV = "BUBBLE_ROS_MSG_DIR"
+METADATA_FILE = "metadata.yaml"
+ROSBAG2_VERSION = 8  # the metadata version ROS 2 Jazzy writes
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+RawData = bytes | bytearray | memoryview
+
+
+class Compression(Enum):
+    """Chunk compression of written bags."""
+
+    NONE = "none"
+    LZ4 = "lz4"
+    ZSTD = "zstd"
+
+
+class Skip(Enum):
+    """Why the reader dropped a message or stopped early (keys of BagReader.counters)."""
+
+    TRUNCATED_TAIL = "truncated_tail"  # file ends inside a record: recorder killed, message lost
+    STAMP_BACKWARDS = "stamp_backwards"  # log time older than the topic's previous message
+    WRONG_TYPE = "wrong_type"  # topic carries a type other than the expected one
+    UNKNOWN_CHANNEL = "unknown_channel"  # message on a channel never declared
+    NOT_CDR = "not_cdr"  # channel encoding other than cdr
+    UNKNOWN_TYPE = "unknown_type"  # deserialize: type not in the typestore
+    UNDECODABLE = "undecodable"  # deserialize: CDR bytes do not parse as the type
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One stored message: topic, type name, log time (ns) and its CDR bytes."""
+
+    topic: str
+    msgtype: str
+    stamp_ns: int
+    data: bytes
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter((self.topic, self.msgtype, self.stamp_ns, self.data))
+
+
+# --- typestore -------------------------------------------------------------------------------------
+
+def msg_directory() -> Path:
+    """Folder of the bubble_ros .msg files: $BUBBLE_ROS_MSG_DIR, else the source tree, else the installed share."""
+    override = os.environ.get(MSG_DIR_ENV)
+    candidates = [Path(override)] if override else [Path(__file__).resolve().parents[2] / "msg"]
+    for folder in candidates:
+        if folder.is_dir() and any(folder.glob("*.msg")):
+            return folder
+    if override is None:
+        share = _installed_msg_share()
+        if share is not None:
+            return share
+    raise BagError(f"no .msg files found in {[str(c) for c in candidates]} or the {MSG_PACKAGE} share;"
+                   f" set {MSG_DIR_ENV}")
+
+
+def _installed_msg_share() -> Path | None:
+    """share/bubble_ros_msgs/msg of a sourced ROS workspace, if any."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        folder = Path(get_package_share_directory(MSG_PACKAGE)) / "msg"
+    except (ImportError, LookupError, OSError, ValueError):
+        return None
+    return folder if any(folder.glob("*.msg")) else None
+
+
+def build_typestore(folder: Path | None = None) -> Typestore:
+    """Jazzy typestore plus every msg/<Name>.msg registered as bubble_ros_msgs/msg/<Name>."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for path in sorted((folder or msg_directory()).glob("*.msg")):
+        try:
+            types.update(get_types_from_msg(path.read_text(encoding="utf-8"), f"{MSG_PACKAGE}/msg/{path.stem}"))
+        except Exception as err:  # rosbags raises its own parse errors
+            raise BagError(f"cannot parse {path}: {err}") from err
+    store.register(types)
+    return store
+
+
+@lru_cache(maxsize=1)
+def default_typestore() -> Typestore:
+    """The typestore of this checkout's msg/ folder, built once per process."""
+    return build_typestore()
+
+
+def bubble_msgtypes(store: Typestore | None = None) -> list[str]:
+    """Names of the bubble_ros message types in the typestore."""
+    return sorted(t for t in (store or default_typestore()).types if t.startswith(f"{MSG_PACKAGE}/"))
+
+
+# --- writer ----------------------------------------------------------------------------------------
+
+@dataclass
+class _Topic:
+    channel_id: int
+    msgtype: str
+    count: int = 0
+
+
+class BagWriter:
+    """rosbag2 MCAP bag directory writer taking raw CDR bytes or rosbags message objects; crash-safe.
+
+    A background thread flushes (closes the chunk, writes it out) every flush_period_s, and so does
+    write() when the period has passed, so the file on disk is never older than flush_period_s.
+    """
+
+    def __init__(self, path: str | Path, typestore: Typestore | None = None, flush_period_s: float = 0.5,
+                 compression: Compression = Compression.NONE, fsync: bool = False, background_flush: bool = True):
+        if not 0.0 < flush_period_s <= 1.0:
+            raise BagError(f"flush_period_s must be in (0, 1] to lose at most a second, got {flush_period_s}")
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"bag {self.path} already exists")
+        self.typestore = typestore or default_typestore()
+        self.flush_period_s = flush_period_s
+        self.fsync = fsync
+        self.flush_count = 0
+        self.path.mkdir(parents=True)
+        self.file_path = self.path / f"{self.path.name}_0.mcap"
+        self._stream = self.file_path.open("xb")
+        codec = {Compression.NONE: CompressionType.NONE, Compression.LZ4: CompressionType.LZ4,
+                 Compression.ZSTD: CompressionType.ZSTD}[compression]
+        self._mcap = Writer(self._stream, compression=codec, chunk_size=1 << 20)
+        self._mcap.start(profile="ros2", library="bubble_ros")
+        self._stream.flush()  # a recorder killed before its first flush still leaves a valid, empty bag
+        self._schemas: dict[str, int] = {}
+        self._topics: dict[str, _Topic] = {}
+        self._start_ns: int | None = None
+        self._end_ns = 0
+        self._lock = threading.Lock()
+        self._closed = False
+        self._last_flush = time.monotonic()
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_loop, daemon=True) if background_flush else None
+        if self._flusher:
+            self._flusher.start()
+
+    def add_topic(self, topic: str, msgtype: str, offered_qos_profiles: str = "") -> None:
+        """Declare a topic with its type (which must be in the typestore); its definition is embedded."""
+        with self._lock:
+            self._check_open()
+            if topic in self._topics:
+                if self._topics[topic].msgtype != msgtype:
+                    raise BagError(f"topic {topic} already declared as {self._topics[topic].msgtype}, not {msgtype}")
+                return
+            if msgtype not in self.typestore.types:
+                raise BagError(f"message type {msgtype} is not in the typestore")
+            if msgtype not in self._schemas:
+                msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
+                self._schemas[msgtype] = self._mcap.register_schema(msgtype, "ros2msg", msgdef.encode())
+            channel = self._mcap.register_channel(topic, "cdr", self._schemas[msgtype],
+                                                  {"offered_qos_profiles": offered_qos_profiles})
+            self._topics[topic] = _Topic(channel, msgtype)
+
+    def write(self, topic: str, stamp_ns: int, message: RawData | object) -> None:
+        """Append one message: CDR bytes (raw subscription) or a rosbags message object (serialised here)."""
+        if topic not in self._topics:
+            msgtype = getattr(message, "__msgtype__", None)
+            if msgtype is None:
+                raise BagError(f"topic {topic} not declared with add_topic")
+            self.add_topic(topic, msgtype)
+        entry = self._topics[topic]
+        if isinstance(message, (bytes, bytearray, memoryview)):
+            data = bytes(message)
+        else:
+            if getattr(message, "__msgtype__", entry.msgtype) != entry.msgtype:
+                raise BagError(f"topic {topic} carries {entry.msgtype}, got a {message.__msgtype__}")
+            try:
+                data = bytes(self.typestore.serialize_cdr(message, entry.msgtype))
+            except Exception as err:
+                raise BagError(f"cannot serialise message for {topic} as {entry.msgtype}: {err}") from err
+        stamp = int(stamp_ns)
+        with self._lock:
+            self._check_open()
+            self._mcap.add_message(entry.channel_id, log_time=stamp, data=data, publish_time=stamp)
+            entry.count += 1
+            self._start_ns = stamp if self._start_ns is None else min(self._start_ns, stamp)
+            self._end_ns = max(self._end_ns, stamp)
+            if time.monotonic() - self._last_flush >= self.flush_period_s:
+                self._flush_locked()
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far (flushed or not)."""
+        return sum(t.count for t in self._topics.values())
+
+    def flush(self) -> None:
+        """Write every message so far to the file (closes the current chunk)."""
+        with self._lock:
+            self._check_open()
+            self._flush_locked()
+
+    def close(self) -> None:
+        """Finish the MCAP (summary, footer) and write metadata.yaml."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._stop.set()
+        if self._flusher:
+            self._flusher.join()
+        self._mcap.finish()
+        self._stream.close()
+        write_metadata(self.path, [self.file_path], {t: (e.msgtype, e.count) for t, e in self._topics.items()},
+                       self._start_ns or 0, self._end_ns, self.typestore)
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagError(f"bag {self.path} is closed")
+
+    def _flush_locked(self) -> None:
+        self._mcap.flush()
+        if self.fsync:
+            os.fsync(self._stream.fileno())
+        self.flush_count += 1
+        self._last_flush = time.monotonic()
+
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(self.flush_period_s / 2.0):
+            with self._lock:
+                if not self._closed and time.monotonic() - self._last_flush >= self.flush_period_s:
+                    self._flush_locked()
+
+
+def write_metadata(bag: Path, files: list[Path], topics: Mapping[str, tuple[str, int]], start_ns: int,
+                   end_ns: int, typestore: Typestore) -> Path:
+    """Write a rosbag2 (Jazzy, version 8) metadata.yaml for MCAP files in bag; returns its path."""
+    count = sum(n for _, n in topics.values())
+    duration = max(0, end_ns - start_ns)
+    info = {
+        "version": ROSBAG2_VERSION,
+        "storage_identifier": "mcap",
+        "relative_file_paths": [f.name for f in files],
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start_ns},
+        "message_count": count,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": topic, "type": msgtype, "serialization_format": "cdr",
+                                "offered_qos_profiles": "",
+                                "type_description_hash": _rihs01(typestore, msgtype)},
+             "message_count": n}
+            for topic, (msgtype, n) in topics.items()
+        ],
+        "compression_format": "",
+        "compression_mode": "",
+        "files": [{"path": f.name, "starting_time": {"nanoseconds_since_epoch": start_ns},
+                   "duration": {"nanoseconds": duration}, "message_count": count} for f in files],
+        "custom_data": None,
+        "ros_distro": "jazzy",
+    }
+    target = bag / METADATA_FILE
+    partial = target.with_suffix(".yaml.tmp")
+    partial.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), encoding="utf-8")
+    partial.replace(target)
+    return target
+
+
+def _rihs01(typestore: Typestore, msgtype: str) -> str:
+    try:
+        return typestore.hash_rihs01(msgtype)
+    except Exception:  # type unknown to this typestore: the hash is optional in metadata
+        return ""
+
+
+# --- reader ----------------------------------------------------------------------------------------
+
+class BagReader:
+    """Reads a bag directory or a bare .mcap in file order, recovering from a killed recorder.
+
+    Iterating yields BagMessage (unpacks as topic, msgtype, stamp_ns, raw_bytes). Messages that cannot
+    be trusted are skipped and counted in `counters` (keys: Skip values); strict=True raises BagError
+    instead. Not-MCAP files, CRC failures and metadata claiming more messages than the file holds
+    always raise BagError.
+    """
+
+    def __init__(self, path: str | Path, typestore: Typestore | None = None,
+                 expected_types: Mapping[str, str] | None = None, strict: bool = False):
+        self.path = Path(path)
+        self.typestore = typestore or default_typestore()
+        self.expected_types = dict(expected_types or {})
+        self.strict = strict
+        self.counters: Counter[str] = Counter()
+        self.truncated_bytes = 0
+        self.files, self.metadata = self._locate()
+
+    @property
+    def recovered(self) -> bool:
+        """True when metadata.yaml was missing or a file ended without its footer."""
+        return self.metadata is None or self.counters[Skip.TRUNCATED_TAIL.value] > 0
+
+    def __iter__(self) -> Iterator[BagMessage]:
+        self.counters.clear()
+        self.truncated_bytes = 0
+        last_stamp: dict[str, int] = {}
+        yielded = 0
+        for file in self.files:
+            for message in self._scan(file):
+                if message.stamp_ns < last_stamp.get(message.topic, message.stamp_ns):
+                    self._skip(Skip.STAMP_BACKWARDS, f"{message.topic} at {message.stamp_ns} ns")
+                    continue
+                last_stamp[message.topic] = message.stamp_ns
+                yielded += 1
+                yield message
+        self._check_against_metadata(yielded)
+
+    def messages(self) -> Iterator[BagMessage]:
+        """Same as iterating the reader."""
+        return iter(self)
+
+    def topics(self) -> dict[str, str]:
+        """Topic -> type of every declared channel, in declaration order (scans the files)."""
+        found: dict[str, str] = {}
+        for file in self.files:
+            schemas: dict[int, str] = {}
+            with file.open("rb") as stream:
+                try:
+                    for record in StreamReader(stream, record_size_limit=file.stat().st_size).records:
+                        if isinstance(record, Schema):
+                            schemas[record.id] = record.name
+                        elif isinstance(record, Channel):
+                            found.setdefault(record.topic, schemas.get(record.schema_id, ""))
+                except (McapError, EOFError, ValueError, struct.error):
+                    pass  # a torn tail: the channels before it are all there is
+        return found
+
+    def deserialize(self, message: BagMessage) -> object:
+        """rosbags message object of a stored message; BagError if its type is unknown or bytes are bad."""
+        if message.msgtype not in self.typestore.types:
+            raise BagError(f"type {message.msgtype} on {message.topic} is not in the typestore")
+        try:
+            return self.typestore.deserialize_cdr(message.data, message.msgtype)
+        except Exception as err:
+            raise BagError(f"{message.topic} at {message.stamp_ns} ns does not decode as {message.msgtype}: {err}") from err
+
+    def decoded(self) -> Iterator[tuple[str, str, int, object]]:
+        """(topic, msgtype, stamp_ns, message object); undecodable messages are counted and skipped."""
+        for message in self:
+            try:
+                obj = self.deserialize(message)
+            except BagError as err:
+                unknown = message.msgtype not in self.typestore.types
+                self._skip(Skip.UNKNOWN_TYPE if unknown else Skip.UNDECODABLE, str(err))
+                continue
+            yield message.topic, message.msgtype, message.stamp_ns, obj
+
+    def _locate(self) -> tuple[list[Path], dict[str, Any] | None]:
+        if self.path.is_file():
+            if self.path.suffix != ".mcap":
+                raise BagError(f"{self.path} is not an .mcap file (only MCAP storage is supported)")
+            return [self.path], None
+        if not self.path.is_dir():
+            raise BagError(f"no bag at {self.path}")
+        meta_path = self.path / METADATA_FILE
+        if meta_path.is_file():
+            try:
+                meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+                storage = meta.get("storage_identifier")
+                files = [self.path / name for name in meta["relative_file_paths"]]
+            except (yaml.YAMLError, KeyError, TypeError) as err:
+                raise BagError(f"{meta_path} is not rosbag2 metadata: {err}") from err
+            if storage != "mcap":
+                raise BagError(f"{self.path} uses storage {storage!r}; only mcap is supported")
+            missing = [str(f) for f in files if not f.is_file()]
+            if missing:
+                raise BagError(f"{meta_path} lists missing files {missing}")
+            return files, meta
+        files = sorted(self.path.glob("*.mcap"))
+        if not files:
+            raise BagError(f"{self.path} holds neither {METADATA_FILE} nor .mcap files")
+        return files, None
+
+    def _skip(self, reason: Skip, detail: str) -> None:
+        if self.strict:
+            raise BagError(f"{reason.value}: {detail}")
+        self.counters[reason.value] += 1
+
+    def _scan(self, file: Path) -> Iterator[BagMessage]:
+        size = file.stat().st_size
+        with file.open("rb") as stream:
+            if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise BagError(f"{file} is not an MCAP file (bad magic)")
+            stream.seek(0)
+            reader = StreamReader(stream, validate_crcs=True, record_size_limit=size)
+            schemas: dict[int, str] = {}
+            channels: dict[int, Channel] = {}
+            records = reader.records
+            while True:
+                position = stream.tell()
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                except CRCValidationError as err:
+                    raise BagError(f"{file}: corrupted data ({err})") from err
+                except (McapError, EOFError, ValueError, struct.error) as err:
+                    self.truncated_bytes += size - position
+                    self._skip(Skip.TRUNCATED_TAIL, f"{file} ends inside a record at byte {position} ({err})")
+                    break
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None:
+                        self._skip(Skip.UNKNOWN_CHANNEL, f"channel {record.channel_id} in {file}")
+                        continue
+                    if channel.message_encoding != "cdr":
+                        self._skip(Skip.NOT_CDR, f"{channel.topic} is {channel.message_encoding}")
+                        continue
+                    msgtype = schemas.get(channel.schema_id, "")
+                    expected = self.expected_types.get(channel.topic)
+                    if expected is not None and expected != msgtype:
+                        self._skip(Skip.WRONG_TYPE, f"{channel.topic} carries {msgtype}, expected {expected}")
+                        continue
+                    yield BagMessage(channel.topic, msgtype, int(record.log_time), bytes(record.data))
+
+    def _check_against_metadata(self, yielded: int) -> None:
+        if self.metadata is None:
+            return
+        claimed = int(self.metadata.get("message_count", 0))
+        dropped = sum(self.counters[s.value] for s in (Skip.STAMP_BACKWARDS, Skip.WRONG_TYPE, Skip.NOT_CDR,
+                                                       Skip.UNKNOWN_CHANNEL))
+        if self.counters[Skip.TRUNCATED_TAIL.value] or yielded + dropped < claimed:
+            raise BagError(f"{self.path}: metadata claims {claimed} messages, the files hold {yielded + dropped}"
+                           " (truncated or corrupted)")
+
+
+def reindex(path: str | Path, typestore: Typestore | None = None) -> Path:
+    """Rewrite a recovered bag folder (no metadata.yaml / no footer) as a complete one; returns the folder.
+
+    Readable messages are copied into a fresh MCAP with summary and a new metadata.yaml; each original
+    file is kept as <name>.mcap.orig.
+    """
+    bag = Path(path)
+    if not bag.is_dir():
+        raise BagError(f"reindex needs a bag folder, got {bag}")
+    reader = BagReader(bag, typestore)
+    staging = bag.parent / f".{bag.name}.reindex"
+    if staging.exists():
+        shutil.rmtree(staging)
+    with BagWriter(staging, reader.typestore, background_flush=False) as writer:
+        declared = set()
+        for topic, msgtype in reader.topics().items():
+            if msgtype in reader.typestore.types:
+                writer.add_topic(topic, msgtype)
+                declared.add(topic)
+        for message in reader:
+            if message.topic in declared:
+                writer.write(message.topic, message.stamp_ns, message.data)
+    for old in reader.files:
+        old.replace(old.with_name(old.name + ".orig"))
+    new_file = bag / f"{bag.name}_0.mcap"
+    (staging / f"{staging.name}_0.mcap").replace(new_file)
+    meta = yaml.safe_load((staging / METADATA_FILE).read_text(encoding="utf-8"))
+    info = meta["rosbag2_bagfile_information"]
+    info["relative_file_paths"] = [new_file.name]
+    for entry in info["files"]:
+        entry["path"] = new_file.name
+    (bag / METADATA_FILE).write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+    shutil.rmtree(staging)
+    return bag

@@ -1,0 +1,281 @@
+"""Logs skeletons, wands, film, droplets and diagnostics to one Rerun recording on a "ros_time" timeline.
+
+Pure (no rclpy). The film's triangles are logged only when its topology generation changes; other
+frames carry positions and vertex colours as a partial Mesh3D update. Film frames are decimated
+(every n-th and at most one per `film_interval_s` of stamp time) to bound a day-long recording.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any, Mapping, Protocol
+
+import numpy as np
+import rerun as rr
+
+from bubble_ros.render.errors import RenderError
+from bubble_ros.render.thinfilm import ColourMode, vertex_colours
+
+TIMELINE = "ros_time"
+DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
+FILM_ALPHA = 170  # interference films are translucent; false-colour films opaque
+
+# Bones drawn between joints when both names are present (names of input.skeleton.JOINT_NAMES).
+BONES: tuple[tuple[str, str], ...] = (
+    ("pelvis", "spine_navel"), ("spine_navel", "spine_chest"), ("spine_chest", "neck"), ("neck", "head"),
+    ("head", "nose"), ("spine_chest", "clavicle_left"), ("clavicle_left", "shoulder_left"),
+    ("shoulder_left", "elbow_left"), ("elbow_left", "wrist_left"), ("wrist_left", "hand_left"),
+    ("hand_left", "handtip_left"), ("wrist_left", "thumb_left"), ("spine_chest", "clavicle_right"),
+    ("clavicle_right", "shoulder_right"), ("shoulder_right", "elbow_right"), ("elbow_right", "wrist_right"),
+    ("wrist_right", "hand_right"), ("hand_right", "handtip_right"), ("wrist_right", "thumb_right"),
+    ("pelvis", "hip_left"), ("hip_left", "knee_left"), ("knee_left", "ankle_left"), ("ankle_left", "foot_left"),
+    ("pelvis", "hip_right"), ("hip_right", "knee_right"), ("knee_right", "ankle_right"),
+    ("ankle_right", "foot_right"),
+)
+TRACKING_COLOURS = np.array([[90, 90, 90], [230, 180, 40], [60, 220, 90]], dtype=np.uint8)  # not/inferred/tracked
+
+
+class OutputMode(Enum):
+    """Where the recording goes."""
+
+    SPAWN = "spawn"  # start a local viewer and stream to it
+    CONNECT = "connect"  # stream to a running viewer at url
+    SAVE = "save"  # write an .rrd file
+    SAVE_AND_CONNECT = "save_and_connect"  # both
+
+
+@dataclass(frozen=True)
+class RerunOptions:
+    """Output and decimation settings of a RerunLogger."""
+
+    output: OutputMode = OutputMode.SAVE
+    rrd_path: Path | None = None
+    url: str = DEFAULT_URL
+    application_id: str = "bubble_ros"
+    film_every_n: int = 1  # log every n-th film frame offered ...
+    film_interval_s: float = 0.5  # ... and at most one per this much stamp time
+    trail_points: int = 150  # points kept per hand trajectory
+    trail_interval_s: float = 0.25  # trajectory strips re-logged at most this often
+    colour_mode: ColourMode = ColourMode.INTERFERENCE
+    value_range: tuple[float, float] | None = None  # false-colour range (None: min..max per frame)
+    view_point: tuple[float, float, float] | None = None  # eye for Fresnel colour (None: normal incidence)
+
+    def validate(self) -> None:
+        """Raise RenderError for settings that cannot work."""
+        if self.output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT) and self.rrd_path is None:
+            raise RenderError(f"output {self.output.value} needs rrd_path")
+        if self.film_every_n < 1 or self.film_interval_s < 0 or self.trail_points < 2 or self.trail_interval_s < 0:
+            raise RenderError("film_every_n >= 1, trail_points >= 2 and non-negative intervals are required")
+
+
+class WandLike(Protocol):
+    """What log_wands reads of a wand (input.stabilizer.WandState has these)."""
+
+    position: np.ndarray
+    raw_position: np.ndarray
+    smoothed_position: np.ndarray
+    tracked: bool
+
+
+@dataclass
+class WandSample:
+    """A plain WandLike, for callers that hold messages rather than stabilizer output."""
+
+    position: np.ndarray
+    raw_position: np.ndarray
+    smoothed_position: np.ndarray
+    tracked: bool = True
+
+
+@dataclass
+class BodySample:
+    """A plain SkeletonFrame-like body for log_skeleton."""
+
+    stamp_ns: int
+    body_id: int
+    joint_names: tuple[str, ...]
+    positions: np.ndarray
+    confidence: np.ndarray
+    tracking_state: np.ndarray
+
+
+def _stream(options: RerunOptions) -> rr.RecordingStream:
+    """A recording stream with the sinks the options ask for."""
+    stream = rr.RecordingStream(options.application_id)
+    if options.output is OutputMode.SPAWN:
+        stream.spawn()
+    elif options.output is OutputMode.CONNECT:
+        stream.connect_grpc(options.url)
+    elif options.output is OutputMode.SAVE:
+        stream.save(str(options.rrd_path))
+    elif options.output is OutputMode.SAVE_AND_CONNECT:
+        stream.set_sinks(rr.FileSink(str(options.rrd_path)), rr.GrpcSink(options.url))
+    return stream
+
+
+class RerunLogger:
+    """One recording for the whole installation; every method takes or reads an int-ns stamp."""
+
+    def __init__(self, options: RerunOptions = RerunOptions(), stream: rr.RecordingStream | None = None):
+        options.validate()
+        self.options = options
+        self.stream = stream if stream is not None else _stream(options)
+        self.counters: Counter[str] = Counter()
+        self._film_generation: int | None = None
+        self._film_frames = 0
+        self._last_film_ns: int | None = None
+        self._trails: dict[str, deque[np.ndarray]] = {}
+        self._last_trail_ns: int | None = None
+        self._joint_names: dict[str, list[str]] = {}
+
+    # the one seam every record goes through (tests count calls here)
+    def _log(self, stamp_ns: int, entity: str, archetype: Any, static: bool = False) -> None:
+        if not static:
+            self.stream.set_time(TIMELINE, timestamp=np.datetime64(int(stamp_ns), "ns"))
+        self.stream.log(entity, archetype, static=static)
+        self.counters[f"logged:{entity}"] += 1
+
+    def log_skeleton(self, frame: Any) -> None:
+        """Joints coloured by tracking state, and bones, of one SkeletonFrame-like body."""
+        positions = np.asarray(frame.positions, dtype=np.float32).reshape(-1, 3)
+        states = np.clip(np.asarray(frame.tracking_state, dtype=np.int64), 0, 2)
+        names = list(frame.joint_names)
+        if len(names) != len(positions) or len(states) != len(positions):
+            raise RenderError(f"skeleton has {len(names)} names, {len(positions)} positions, {len(states)} states")
+        base = f"world/skeleton/body_{int(frame.body_id)}"
+        if self._joint_names.get(base) != names:  # labels and radii only when the joint set changes
+            self._joint_names[base] = names
+            joints = rr.Points3D.from_fields(positions=positions, colors=TRACKING_COLOURS[states], radii=0.02,
+                                             labels=names, show_labels=False)
+        else:
+            joints = rr.Points3D.from_fields(positions=positions, colors=TRACKING_COLOURS[states])
+        self._log(frame.stamp_ns, f"{base}/joints", joints)
+        index = {name: i for i, name in enumerate(names)}
+        bones = [positions[[index[a], index[b]]] for a, b in BONES if a in index and b in index]
+        if bones:
+            self._log(frame.stamp_ns, f"{base}/bones", rr.LineStrips3D(bones, radii=0.008, colors=[180, 180, 190]))
+
+    def log_wands(self, stamp_ns: int, left: WandLike, right: WandLike, wire: np.ndarray | None = None) -> None:
+        """Both wands now, and the raw and smoothed hand paths as line strips (paper Fig. 4/10)."""
+        for side, wand in (("left", left), ("right", right)):
+            colour = [255, 120, 40] if wand.tracked else [120, 120, 120]
+            self._log(stamp_ns, f"world/wands/{side}", rr.Points3D([np.asarray(wand.position, dtype=np.float32)],
+                                                                   colors=[colour], radii=0.03))
+            for kind in ("raw", "smoothed"):
+                trail = self._trails.setdefault(f"{side}/{kind}", deque(maxlen=self.options.trail_points))
+                trail.append(np.asarray(getattr(wand, f"{kind}_position"), dtype=np.float32))
+        if self._last_trail_ns is None or stamp_ns - self._last_trail_ns >= self.options.trail_interval_s * 1e9:
+            self._last_trail_ns = stamp_ns
+            for key, trail in self._trails.items():
+                raw = key.endswith("raw")
+                self._log(stamp_ns, f"world/trajectories/{key}",
+                          rr.LineStrips3D([np.array(trail)], radii=0.003 if raw else 0.006,
+                                          colors=[[240, 80, 80]] if raw else [[80, 200, 255]]))
+        if wire is not None:
+            self._log_wire(stamp_ns, wire)
+
+    def log_film(self, stamp_ns: int, snapshot: Any) -> bool:
+        """Film mesh of a FilmSnapshot-like; returns False when decimation skipped this frame."""
+        self._film_frames += 1
+        due = (self._film_frames - 1) % self.options.film_every_n == 0 and (
+            self._last_film_ns is None or stamp_ns - self._last_film_ns >= self.options.film_interval_s * 1e9)
+        new_topology = snapshot.topology_generation != self._film_generation
+        if not due:
+            self.counters["film_decimated"] += 1
+            return False
+        positions = np.asarray(snapshot.positions, dtype=np.float32).reshape(-1, 3)
+        colours = self._film_colours(positions, snapshot)
+        if new_topology:
+            triangles = np.asarray(snapshot.triangles, dtype=np.uint32).reshape(-1, 3)
+            if triangles.size and int(triangles.max()) >= len(positions):
+                raise RenderError(f"triangle index {int(triangles.max())} outside {len(positions)} vertices")
+            mesh = rr.Mesh3D.from_fields(vertex_positions=positions, triangle_indices=triangles, vertex_colors=colours)
+            self._film_generation = snapshot.topology_generation
+            self.counters["film_topology"] += 1
+        else:
+            mesh = rr.Mesh3D.from_fields(vertex_positions=positions, vertex_colors=colours)
+        self._log(stamp_ns, "world/film", mesh)
+        self._last_film_ns = stamp_ns
+        self.counters["film_logged"] += 1
+        self._log_wire(stamp_ns, np.asarray(snapshot.wire))
+        return True
+
+    def log_droplets(self, stamp_ns: int, positions: np.ndarray, radii: np.ndarray) -> None:
+        """Aerosol droplets as points of their radius."""
+        points = np.asarray(positions, dtype=np.float32).reshape(-1, 3)
+        sizes = np.asarray(radii, dtype=np.float32).reshape(-1)
+        if len(sizes) != len(points):
+            raise RenderError(f"{len(points)} droplets but {len(sizes)} radii")
+        self._log(stamp_ns, "world/droplets", rr.Points3D(points, radii=sizes, colors=[170, 200, 255]))
+
+    def log_diagnostics(self, stamp_ns: int, figures: Mapping[str, float]) -> None:
+        """Each figure as a scalar series under diagnostics/<name>; non-finite values are counted, not logged."""
+        for name, value in figures.items():
+            number = float(value)
+            if not np.isfinite(number):
+                self.counters["diagnostic_not_finite"] += 1
+                continue
+            self._log(stamp_ns, f"diagnostics/{name.strip('/')}", rr.Scalars(number))
+
+    def log_snapshot(self, stamp_ns: int, snapshot: Any) -> None:
+        """Film, droplets and the film's own figures (solution level, volumes) of one snapshot."""
+        self.log_film(stamp_ns, snapshot)
+        self.log_droplets(stamp_ns, snapshot.droplet_positions, snapshot.droplet_radii)
+        volumes = np.asarray(snapshot.film_volumes, dtype=np.float64)
+        self.log_diagnostics(stamp_ns, {"film/solution_level": float(snapshot.solution_level),
+                                        "film/volume_m3": float(volumes.sum()),
+                                        "film/vertices": float(len(snapshot.positions)),
+                                        "film/droplets": float(len(snapshot.droplet_radii))})
+
+    def flush(self, timeout_s: float = 5.0) -> bool:
+        """Push everything logged so far to the sinks; False (and counted) when a viewer is unreachable."""
+        try:
+            self.stream.flush(timeout_sec=timeout_s)
+        except RuntimeError:  # raised by rerun when a gRPC sink never connected
+            self.counters["flush_failed"] += 1
+            return False
+        return True
+
+    def close(self, timeout_s: float = 5.0) -> bool:
+        """Flush and disconnect the sinks (the .rrd is complete afterwards); False if a flush failed."""
+        flushed = self.flush(timeout_s)
+        self.stream.disconnect()
+        return flushed
+
+    def _film_colours(self, positions: np.ndarray, snapshot: Any) -> np.ndarray:
+        mode = self.options.colour_mode
+        cos_view = None
+        if mode is ColourMode.INTERFERENCE and self.options.view_point is not None and len(snapshot.triangles):
+            from bubble_ros.render.raster import vertex_normals
+
+            to_eye = np.asarray(self.options.view_point) - positions
+            to_eye /= np.maximum(np.linalg.norm(to_eye, axis=1, keepdims=True), 1e-12)
+            normals = vertex_normals(positions, np.asarray(snapshot.triangles).reshape(-1, 3))
+            cos_view = np.abs(np.sum(normals * to_eye, axis=1))
+        rgb = vertex_colours(mode, snapshot.thickness, snapshot.air_flow, cos_view, self.options.value_range)
+        alpha = FILM_ALPHA if mode is ColourMode.INTERFERENCE else 255
+        return np.concatenate([rgb, np.full((len(rgb), 1), alpha, dtype=np.uint8)], axis=1)
+
+    def _log_wire(self, stamp_ns: int, wire: np.ndarray) -> None:
+        points = np.asarray(wire, dtype=np.float32).reshape(-1, 3)
+        if len(points) >= 2:
+            self._log(stamp_ns, "world/wire", rr.LineStrips3D([np.vstack([points, points[:1]])], radii=0.004,
+                                                             colors=[[200, 200, 210]]))
+
+
+def rrd_component_rows(path: str | Path, entity: str, component: str) -> int:
+    """How many logged rows of an .rrd carry the component (e.g. 'triangle_indices') on entity."""
+    from rerun.chunk import RrdReader
+
+    rows = 0
+    for chunk in RrdReader(str(path)).stream():
+        if chunk.entity_path.strip("/") != entity.strip("/"):
+            continue
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if name.rsplit(":", 1)[-1] == component:
+                rows += len(batch.column(name)) - batch.column(name).null_count
+    return rows
