@@ -1,0 +1,91 @@
+"""bubble_demo: the four nodes in one process and one executor, on the embedded default scene, for a bounded time."""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+from bubble_ros.nodes.params import ParameterError
+from bubble_ros.nodes.runner import configure_middleware
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--scene", default="default", help="scene name or YAML path (default: default)")
+    parser.add_argument("--gesture", default="straight", help="synthetic gesture (default: straight)")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--duration", type=float, default=0.0, help="seconds of input (0 = the gesture's length)")
+    parser.add_argument("--speed", type=float, default=1.0, help="input speed factor (1 = real time)")
+    parser.add_argument("--rrd", default="out/demo.rrd", help="Rerun recording to write (default: out/demo.rrd)")
+    parser.add_argument("--spawn", action="store_true", help="also open a Rerun viewer")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from bubble_ros.nodes.simulator import SimulatorNode
+    from bubble_ros.nodes.skeleton_publisher import SkeletonPublisherNode
+    from bubble_ros.nodes.stabilizer import StabilizerNode
+    from bubble_ros.nodes.visualizer import VisualizerNode
+
+    rrd = Path(args.rrd)
+    rrd.parent.mkdir(parents=True, exist_ok=True)
+    if rrd.exists():
+        rrd.unlink()
+    configure_middleware()
+    rclpy.init()
+    nodes = []
+    started = time.monotonic()
+    try:
+        def p(**kw):
+            return [Parameter(k, value=v) for k, v in kw.items()]
+        skeleton = SkeletonPublisherNode(parameter_overrides=p(source="synthetic", gesture=args.gesture,
+                                                               seed=args.seed, duration_s=args.duration,
+                                                               speed=args.speed))
+        stabilizer = StabilizerNode()
+        simulator = SimulatorNode(parameter_overrides=p(scene=args.scene))
+        visualizer = VisualizerNode(parameter_overrides=p(
+            output="save_and_connect" if args.spawn else "save", rrd_path=str(rrd)))
+        nodes = [skeleton, stabilizer, simulator, visualizer]
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        done_at = None
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            if skeleton.finished() and done_at is None:
+                done_at = time.monotonic()
+            if done_at is not None and time.monotonic() - done_at > 1.0:  # let the last meshes through
+                break
+    except ParameterError as exc:
+        print(f"error: {exc}")
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        summary = None
+        if len(nodes) == 4:
+            sim = nodes[2]
+            snap = sim.driver.simulation.snapshot()
+            summary = (f"bubble_demo: scene '{sim.scene_name}', gesture '{args.gesture}': "
+                       f"{nodes[0].published} skeletons -> {nodes[1].published} wand poses -> "
+                       f"{sim.driver.counters.frames} film frames ({sim.driver.simulation.time:.2f} simulated s, "
+                       f"{snap.positions.shape[0]} particles, {len(snap.film_states)} film(s), "
+                       f"solution {snap.solution_level:.2f}) -> {nodes[3].meshes} meshes in Rerun; "
+                       f"wall {time.monotonic() - started:.1f} s")
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        if summary:
+            print(summary)
+            print(f"bubble_demo: recording written to {rrd.resolve()} ({rrd.stat().st_size / 1e6:.1f} MB); "
+                  f"open it with: .venv/bin/rerun {rrd}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,412 @@
+"""Per-3D-point filters behind one interface: the paper's B-spline + FOAW stabiliser, One Euro, Kinect Holt, none.
+
+Each smoothing filter keeps its state in small float64 arrays updated by one numba kernel per sample
+(constant work: FOAW is bounded by its maximum window), so costs per sample compare fairly.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Protocol
+
+import numpy as np
+from numba import njit
+
+from bubble_ros.input.errors import InputError
+
+
+class FilterMethod(Enum):
+    """Trajectory filter applied to each wrist."""
+
+    BSPLINE_FOAW = "bspline_foaw"   # Kim & Park 2017 §4.2-4.3
+    ONE_EURO = "one_euro"           # Casiez, Roussel & Vogel 2012
+    HOLT = "holt"                   # Kinect SDK joint smoothing (Holt double exponential)
+    NONE = "none"                   # raw measurement, finite-difference velocity
+
+
+class PointFilter(Protocol):
+    """One 3D point: feed (time, position, weight in (0,1]); get (position, velocity)."""
+
+    def update(self, t_s: float, position: np.ndarray, weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def reset(self) -> None: ...
+
+    @property
+    def smoothed(self) -> np.ndarray: ...
+
+
+# Uniform cubic B-spline basis: Q(u) = [u^3 u^2 u 1] M [P0 P1 P2 P3]^T.
+BSPLINE_M = np.array([[-1.0, 3.0, -3.0, 1.0],
+                      [3.0, -6.0, 3.0, 0.0],
+                      [-3.0, 0.0, 3.0, 0.0],
+                      [1.0, 4.0, 1.0, 0.0]]) / 6.0
+
+
+def bspline_weights(u: float) -> np.ndarray:
+    """Weights of the four control points at parameter u∈[0,1] of a uniform cubic segment."""
+    return np.array([u ** 3, u ** 2, u, 1.0]) @ BSPLINE_M
+
+
+def _check(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> None:
+    ok = (lo < value if lo_open else lo <= value) and value <= hi and math.isfinite(value)
+    if not ok:
+        lo_b = "(" if lo_open else "["
+        raise InputError(f"{name} must be in {lo_b}{lo}, {hi}], got {value}")
+
+
+@dataclass(frozen=True)
+class BSplineFoawParams:
+    """Paper stabiliser: FOAW velocity → B-spline control points (lead-compensated) → pulled Euler integral."""
+
+    foaw_noise_m: float = 0.03        # FOAW noise bound d (3D distance of a sample to the fitted line)
+    foaw_max_window: int = 12         # longest FOAW window, samples
+    spline_u: float = 1.0             # evaluation point in the newest segment (1 = its end)
+    velocity_time_s: float = 0.0      # optional low-pass of the FOAW velocity (0 = off)
+    pull_time_s: float = 0.05         # time constant pulling the integrated wand back to the spline
+
+    def __post_init__(self) -> None:
+        _check("foaw_noise_m", self.foaw_noise_m, 0.0, 1.0, lo_open=True)
+        _check("foaw_max_window", float(self.foaw_max_window), 1.0, 64.0)
+        _check("spline_u", self.spline_u, 0.0, 1.0)
+        _check("velocity_time_s", self.velocity_time_s, 0.0, 5.0)
+        _check("pull_time_s", self.pull_time_s, 0.0, 10.0)
+
+
+@dataclass(frozen=True)
+class OneEuroParams:
+    """One Euro filter (defaults from Casiez et al. 2012)."""
+
+    min_cutoff_hz: float = 1.0
+    beta: float = 0.0
+    d_cutoff_hz: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check("min_cutoff_hz", self.min_cutoff_hz, 0.0, 1000.0, lo_open=True)
+        _check("beta", self.beta, 0.0, 1000.0)
+        _check("d_cutoff_hz", self.d_cutoff_hz, 0.0, 1000.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class HoltParams:
+    """Kinect SDK NUI_TRANSFORM_SMOOTH_PARAMETERS defaults."""
+
+    smoothing: float = 0.5
+    correction: float = 0.5
+    prediction: float = 0.5           # frames
+    jitter_radius_m: float = 0.05
+    max_deviation_m: float = 0.04
+
+    def __post_init__(self) -> None:
+        _check("smoothing", self.smoothing, 0.0, 0.99)
+        _check("correction", self.correction, 0.0, 1.0)
+        _check("prediction", self.prediction, 0.0, 10.0)
+        _check("jitter_radius_m", self.jitter_radius_m, 0.0, 1.0, lo_open=True)
+        _check("max_deviation_m", self.max_deviation_m, 0.0, 1.0, lo_open=True)
+
+
+def one_euro_alpha(dt_s: float, cutoff_hz: float) -> float:
+    """α = 1 / (1 + τ/Tₑ) with τ = 1/(2π f_c)."""
+    return _alpha(dt_s, cutoff_hz)
+
+
+@njit(cache=True)
+def _alpha(dt: float, cutoff: float) -> float:
+    tau = 1.0 / (2.0 * math.pi * cutoff)
+    return 1.0 / (1.0 + tau / dt)
+
+
+@njit(cache=True)
+def _foaw(hist_t: np.ndarray, hist_x: np.ndarray, head: int, count: int, d: float, max_n: int,
+          out: np.ndarray, line_now: np.ndarray) -> int:
+    """Best-fit FOAW: longest window (≤ max_n+1 samples) whose samples all lie within d of its LSQ line.
+
+    Writes the slope to `out` and the line's value at the newest sample to `line_now`; returns n.
+    """
+    size = hist_t.shape[0]
+    out[:] = 0.0
+    line_now[:] = hist_x[head]
+    best = 0
+    t_new = hist_t[head]
+    slope = np.zeros(3)
+    x_mean = np.zeros(3)
+    d2 = d * d
+    for n in range(1, min(max_n, count - 1) + 1):
+        m = n + 1
+        st = 0.0
+        for j in range(m):
+            st += hist_t[(head - j) % size]
+        t_mean = st / m
+        stt = 0.0
+        x_mean[:] = 0.0
+        for j in range(m):
+            i = (head - j) % size
+            dtj = hist_t[i] - t_mean
+            stt += dtj * dtj
+            x_mean += hist_x[i]
+        if stt <= 0.0:
+            break
+        x_mean /= m
+        slope[:] = 0.0
+        for j in range(m):
+            i = (head - j) % size
+            slope += (hist_t[i] - t_mean) * (hist_x[i] - x_mean)
+        slope /= stt
+        ok = True
+        for j in range(m):
+            i = (head - j) % size
+            r = hist_x[i] - x_mean - slope * (hist_t[i] - t_mean)
+            if r[0] * r[0] + r[1] * r[1] + r[2] * r[2] > d2:
+                ok = False
+                break
+        if not ok:
+            break
+        out[:] = slope
+        line_now[:] = x_mean + slope * (t_new - t_mean)
+        best = n
+    return best
+
+
+@njit(cache=True)
+def _bspline_foaw_step(t: float, x: np.ndarray, w: float, hist_t: np.ndarray, hist_x: np.ndarray,
+                       ints: np.ndarray, ctrl: np.ndarray, wand: np.ndarray, vel: np.ndarray,
+                       smooth: np.ndarray, last_t: np.ndarray, basis: np.ndarray, lead: float, d: float,
+                       max_n: int, tau_v: float, tau_pull: float) -> None:
+    size = hist_t.shape[0]
+    if ints[0] == 0:
+        ints[0] = 1
+        ints[1] = 0
+        hist_t[0] = t
+        hist_x[0] = x
+        for k in range(4):
+            ctrl[k] = x
+        wand[:] = x
+        smooth[:] = x
+        vel[:] = 0.0
+        last_t[0] = t
+        return
+    dt = t - last_t[0]
+    if dt <= 0.0:
+        return
+    pred = wand + vel * dt
+    xe = pred + w * (x - pred)                    # inferred samples weigh less
+    head = (ints[1] + 1) % size
+    ints[1] = head
+    hist_t[head] = t
+    hist_x[head] = xe
+    if ints[0] < size:
+        ints[0] += 1
+    v_meas = np.zeros(3)
+    p_now = np.zeros(3)
+    _foaw(hist_t, hist_x, head, ints[0], d, max_n, v_meas, p_now)
+    a_v = 1.0 if tau_v <= 0.0 else 1.0 - math.exp(-dt / tau_v)
+    vel += a_v * (v_meas - vel)
+    for k in range(3):
+        ctrl[k] = ctrl[k + 1]
+    ctrl[3] = p_now                               # newest control point: FOAW window mean carried to now
+    # velocity added to the control points cancels the spline's lag of (2 - u) samples
+    smooth[:] = (basis[0] * ctrl[0] + basis[1] * ctrl[1] + basis[2] * ctrl[2] + basis[3] * ctrl[3]
+                 + vel * (lead * dt))
+    wand += vel * dt                              # Euler integral of the stabilised velocity
+    k_pull = 1.0 if tau_pull <= 0.0 else 1.0 - math.exp(-dt / tau_pull)
+    wand += k_pull * (smooth - wand)              # pulled back toward the spline so it cannot drift
+    last_t[0] = t
+
+
+@njit(cache=True)
+def _one_euro_step(t: float, x: np.ndarray, w: float, xhat: np.ndarray, dxhat: np.ndarray,
+                   vel: np.ndarray, last_t: np.ndarray, ints: np.ndarray, min_cutoff: float, beta: float,
+                   d_cutoff: float) -> None:
+    if ints[0] == 0:
+        ints[0] = 1
+        xhat[:] = x
+        dxhat[:] = 0.0
+        vel[:] = 0.0
+        last_t[0] = t
+        return
+    dt = t - last_t[0]
+    if dt <= 0.0:
+        return
+    xe = xhat + w * (x - xhat)
+    a_d = _alpha(dt, d_cutoff)
+    dxhat[:] = a_d * (xe - xhat) / dt + (1.0 - a_d) * dxhat
+    speed = math.sqrt(dxhat[0] ** 2 + dxhat[1] ** 2 + dxhat[2] ** 2)
+    a = _alpha(dt, min_cutoff + beta * speed)
+    step = a * (xe - xhat)
+    xhat += step
+    vel[:] = step / dt                            # velocity of the filtered trajectory
+    last_t[0] = t
+
+
+@njit(cache=True)
+def _holt_step(t: float, x: np.ndarray, w: float, filt: np.ndarray, trend: np.ndarray, raw_prev: np.ndarray,
+               out: np.ndarray, vel: np.ndarray, last_t: np.ndarray, ints: np.ndarray, smoothing: float,
+               correction: float, prediction: float, jitter_r: float, max_dev: float) -> None:
+    if w < 1.0:                                   # inferred joint: the SDK doubles both radii
+        jitter_r *= 2.0
+        max_dev *= 2.0
+    n = ints[0]
+    dt = t - last_t[0]
+    if n > 0 and dt <= 0.0:
+        return
+    prev_f = filt.copy()
+    if n == 0:
+        filt[:] = x
+        trend[:] = 0.0
+    elif n == 1:
+        filt[:] = 0.5 * (x + raw_prev)
+        trend[:] = correction * (filt - prev_f) + (1.0 - correction) * trend
+    else:
+        diff = x - prev_f
+        dist = math.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
+        xin = x.copy()
+        if dist <= jitter_r:
+            xin = x * (dist / jitter_r) + prev_f * (1.0 - dist / jitter_r)
+        filt[:] = xin * (1.0 - smoothing) + (prev_f + trend) * smoothing
+        trend[:] = correction * (filt - prev_f) + (1.0 - correction) * trend
+    pred = filt + trend * prediction
+    diff = pred - x
+    dist = math.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
+    if dist > max_dev:
+        pred = pred * (max_dev / dist) + x * (1.0 - max_dev / dist)
+    out[:] = pred
+    if n > 0:
+        vel[:] = trend / dt
+    else:
+        vel[:] = 0.0
+    raw_prev[:] = x
+    last_t[0] = t
+    ints[0] = n + 1
+
+
+class BSplineFoawFilter:
+    """Kim & Park 2017: online cubic B-spline + FOAW velocity, wand = pulled Euler integral (O(1)/sample)."""
+
+    def __init__(self, params: BSplineFoawParams | None = None) -> None:
+        self.params = params or BSplineFoawParams()
+        size = self.params.foaw_max_window + 1
+        self._hist_t = np.zeros(size)
+        self._hist_x = np.zeros((size, 3))
+        self._ints = np.zeros(2, np.int64)
+        self._ctrl = np.zeros((4, 3))
+        self._wand = np.zeros(3)
+        self._vel = np.zeros(3)
+        self._smooth = np.zeros(3)
+        self._last_t = np.zeros(1)
+        self._basis = bspline_weights(self.params.spline_u)
+
+    def reset(self) -> None:
+        self._ints[:] = 0
+
+    def update(self, t_s: float, position: np.ndarray, weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
+        _bspline_foaw_step(float(t_s), np.asarray(position, np.float64), float(weight), self._hist_t,
+                           self._hist_x, self._ints, self._ctrl, self._wand, self._vel, self._smooth,
+                           self._last_t, self._basis, 2.0 - p.spline_u, p.foaw_noise_m, p.foaw_max_window,
+                           p.velocity_time_s, p.pull_time_s)
+        return self._wand.copy(), self._vel.copy()
+
+    @property
+    def smoothed(self) -> np.ndarray:
+        """The B-spline point of the newest segment (the smoothed hand trajectory)."""
+        return self._smooth.copy()
+
+
+class OneEuroFilter:
+    """One Euro filter on a 3D point; the cutoff adapts to the speed (norm of the filtered derivative)."""
+
+    def __init__(self, params: OneEuroParams | None = None) -> None:
+        self.params = params or OneEuroParams()
+        self._x = np.zeros(3)
+        self._dx = np.zeros(3)
+        self._vel = np.zeros(3)
+        self._last_t = np.zeros(1)
+        self._ints = np.zeros(1, np.int64)
+
+    def reset(self) -> None:
+        self._ints[:] = 0
+
+    def update(self, t_s: float, position: np.ndarray, weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
+        _one_euro_step(float(t_s), np.asarray(position, np.float64), float(weight), self._x, self._dx,
+                       self._vel, self._last_t, self._ints, p.min_cutoff_hz, p.beta, p.d_cutoff_hz)
+        return self._x.copy(), self._vel.copy()
+
+    @property
+    def smoothed(self) -> np.ndarray:
+        return self._x.copy()
+
+
+class HoltFilter:
+    """Kinect SDK joint smoothing (Holt double exponential with jitter radius and max-deviation clamp)."""
+
+    def __init__(self, params: HoltParams | None = None) -> None:
+        self.params = params or HoltParams()
+        self._filt = np.zeros(3)
+        self._trend = np.zeros(3)
+        self._raw_prev = np.zeros(3)
+        self._out = np.zeros(3)
+        self._vel = np.zeros(3)
+        self._last_t = np.zeros(1)
+        self._ints = np.zeros(1, np.int64)
+
+    def reset(self) -> None:
+        self._ints[:] = 0
+
+    def update(self, t_s: float, position: np.ndarray, weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
+        _holt_step(float(t_s), np.asarray(position, np.float64), float(weight), self._filt, self._trend,
+                   self._raw_prev, self._out, self._vel, self._last_t, self._ints, p.smoothing,
+                   p.correction, p.prediction, p.jitter_radius_m, p.max_deviation_m)
+        return self._out.copy(), self._vel.copy()
+
+    @property
+    def smoothed(self) -> np.ndarray:
+        return self._filt.copy()
+
+
+class PassThroughFilter:
+    """No smoothing: the measurement itself, velocity by backward difference."""
+
+    def __init__(self) -> None:
+        self._x = np.zeros(3)
+        self._v = np.zeros(3)
+        self._t: float | None = None
+
+    def reset(self) -> None:
+        self._t = None
+
+    def update(self, t_s: float, position: np.ndarray, weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(position, np.float64)
+        if self._t is None:
+            self._v = np.zeros(3)
+        elif t_s > self._t:
+            self._v = (x - self._x) / (t_s - self._t)
+        else:
+            return self._x.copy(), self._v.copy()
+        self._x, self._t = x.copy(), float(t_s)
+        return self._x.copy(), self._v.copy()
+
+    @property
+    def smoothed(self) -> np.ndarray:
+        return self._x.copy()
+
+
+FilterParams = BSplineFoawParams | OneEuroParams | HoltParams | None
+
+
+def make_filter(method: FilterMethod, params: FilterParams = None) -> PointFilter:
+    """Filter instance for `method`; params must be the matching *Params type or None for defaults."""
+    expected = {FilterMethod.BSPLINE_FOAW: BSplineFoawParams, FilterMethod.ONE_EURO: OneEuroParams,
+                FilterMethod.HOLT: HoltParams, FilterMethod.NONE: type(None)}
+    if not isinstance(method, FilterMethod):
+        raise InputError(f"method must be a FilterMethod ({', '.join(m.name for m in FilterMethod)}), got {method!r}")
+    if params is not None and not isinstance(params, expected[method]):
+        raise InputError(f"{method.name} takes {expected[method].__name__}, got {type(params).__name__}")
+    if method is FilterMethod.BSPLINE_FOAW:
+        return BSplineFoawFilter(params)  # type: ignore[arg-type]
+    if method is FilterMethod.ONE_EURO:
+        return OneEuroFilter(params)  # type: ignore[arg-type]
+    if method is FilterMethod.HOLT:
+        return HoltFilter(params)  # type: ignore[arg-type]
+    return PassThroughFilter()

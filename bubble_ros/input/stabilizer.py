@@ -1,0 +1,280 @@
+"""Wrists → two wands: camera→world transform, tracking-state gating, bad-input rules, filter, clamps."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from bubble_ros.input.errors import InputError
+from bubble_ros.input.filters import (BSplineFoawParams, FilterMethod, HoltParams, OneEuroParams, PointFilter,
+                                      make_filter)
+from bubble_ros.input.skeleton import SkeletonFrame, TrackingState
+
+__all__ = ["FilterMethod", "RotationInput", "StabilizerConfig", "WandEstimate", "WandStabilizer", "WandState",
+           "COUNTER_REASONS"]
+
+MAX_CLAMP_DT_S = 0.1   # longest interval the speed/acceleration clamps allow for (see _update_hand)
+
+# Keys of WandStabilizer.counters (all present from the start, so diagnostics have a fixed layout).
+COUNTER_REASONS = ("nonfinite", "out_of_volume", "stamp_backwards", "stamp_duplicate", "gap_reset",
+                   "not_tracked", "inferred", "missing_joint", "body_switch", "speed_clamped", "accel_clamped")
+
+
+class RotationInput(Enum):
+    """Which StabilizerConfig field gives the camera rotation."""
+
+    RPY = "rpy"                  # camera_rpy_rad
+    QUATERNION = "quaternion"    # camera_quaternion_xyzw
+
+
+def _vec3(name: str, value: tuple[float, ...]) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be 3 finite numbers, got {value!r}")
+    return arr
+
+
+def _in_range(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> None:
+    ok = math.isfinite(value) and (lo < value if lo_open else lo <= value) and value <= hi
+    if not ok:
+        raise InputError(f"{name} must be in {'(' if lo_open else '['}{lo}, {hi}], got {value}")
+
+
+def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll) (fixed axes x, y, z, as ROS)."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def rotation_from_quaternion(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """Rotation matrix of the unit quaternion (x, y, z, w) (normalised here)."""
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@dataclass(frozen=True)
+class StabilizerConfig:
+    """All stabiliser parameters, validated on construction (InputError names the field and its range).
+
+    World = scale · R · camera + translation. The default camera sits 1.05 m up, 2.5 m in front of the
+    world origin, looking along world +z, so a visitor 2.5 m from it stands at the origin.
+    """
+
+    camera_translation_m: tuple[float, float, float] = (0.0, 1.05, -2.5)
+    camera_rotation: RotationInput = RotationInput.RPY
+    camera_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    camera_quaternion_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    scale: float = 1.0
+    volume_min_m: tuple[float, float, float] = (-2.5, 0.0, -2.0)
+    volume_max_m: tuple[float, float, float] = (2.5, 3.0, 2.0)
+    max_speed_mps: float = 8.0
+    max_accel_mps2: float = 150.0
+    max_gap_s: float = 0.5
+    inferred_weight: float = 0.3
+    # One Euro is the default: it dominated the paper's B-spline+FOAW on the jitter-lag plane
+    # (docs/input.md, bench_input). The tuned cutoff/beta differ from the published (1 Hz, 0).
+    method: FilterMethod = FilterMethod.ONE_EURO
+    bspline: BSplineFoawParams = field(default_factory=BSplineFoawParams)
+    one_euro: OneEuroParams = field(default_factory=lambda: OneEuroParams(min_cutoff_hz=0.1, beta=5.0))
+    holt: HoltParams = field(default_factory=HoltParams)
+    left_joint: str = "wrist_left"
+    right_joint: str = "wrist_right"
+    rest_left_m: tuple[float, float, float] = (-0.3, 1.3, -0.35)
+    rest_right_m: tuple[float, float, float] = (0.3, 1.3, -0.35)
+
+    def __post_init__(self) -> None:
+        _vec3("camera_translation_m", self.camera_translation_m)
+        _vec3("camera_rpy_rad", self.camera_rpy_rad)
+        if not isinstance(self.camera_rotation, RotationInput):
+            raise InputError(f"camera_rotation must be a RotationInput (rpy, quaternion), got {self.camera_rotation!r}")
+        q = np.asarray(self.camera_quaternion_xyzw, dtype=np.float64)
+        if q.shape != (4,) or not np.all(np.isfinite(q)) or float(np.linalg.norm(q)) < 1e-9:
+            raise InputError(f"camera_quaternion_xyzw must be 4 finite numbers (x, y, z, w) of nonzero "
+                             f"norm, got {self.camera_quaternion_xyzw!r}")
+        _in_range("scale", self.scale, 0.01, 100.0)
+        lo, hi = _vec3("volume_min_m", self.volume_min_m), _vec3("volume_max_m", self.volume_max_m)
+        if not np.all(lo < hi):
+            raise InputError(f"volume_min_m must be < volume_max_m on every axis, got {self.volume_min_m} "
+                             f"and {self.volume_max_m}")
+        _in_range("max_speed_mps", self.max_speed_mps, 0.0, 100.0, lo_open=True)
+        _in_range("max_accel_mps2", self.max_accel_mps2, 0.0, 1e5, lo_open=True)
+        _in_range("max_gap_s", self.max_gap_s, 0.001, 3600.0)
+        _in_range("inferred_weight", self.inferred_weight, 0.0, 1.0, lo_open=True)
+        if not isinstance(self.method, FilterMethod):
+            raise InputError(f"method must be a FilterMethod ({', '.join(m.name for m in FilterMethod)}), "
+                             f"got {self.method!r}")
+        for name, typ in (("bspline", BSplineFoawParams), ("one_euro", OneEuroParams), ("holt", HoltParams)):
+            if not isinstance(getattr(self, name), typ):
+                raise InputError(f"{name} must be a {typ.__name__}")
+        if not self.left_joint or not self.right_joint:
+            raise InputError("left_joint and right_joint must name joints (e.g. wrist_left, wrist_right)")
+        _vec3("rest_left_m", self.rest_left_m)
+        _vec3("rest_right_m", self.rest_right_m)
+
+    def rotation(self) -> np.ndarray:
+        """Camera→world rotation matrix."""
+        if self.camera_rotation is RotationInput.QUATERNION:
+            return rotation_from_quaternion(*self.camera_quaternion_xyzw)
+        return rotation_from_rpy(*self.camera_rpy_rad)
+
+    def filter_params(self) -> BSplineFoawParams | OneEuroParams | HoltParams | None:
+        """Parameters of the selected method."""
+        return {FilterMethod.BSPLINE_FOAW: self.bspline, FilterMethod.ONE_EURO: self.one_euro,
+                FilterMethod.HOLT: self.holt, FilterMethod.NONE: None}[self.method]
+
+
+@dataclass(frozen=True, eq=False)
+class WandState:
+    """One wand in the world frame; `tracked` is False while the hand is held (not measured)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    raw_position: np.ndarray
+    smoothed_position: np.ndarray
+    tracked: bool
+
+
+@dataclass(frozen=True, eq=False)
+class WandEstimate:
+    """Both wands of the driving visitor at one stamp."""
+
+    stamp_ns: int
+    body_id: int
+    left: WandState
+    right: WandState
+
+
+class _Hand:
+    """Per-wrist filter, last output and the time of its last measurement."""
+
+    def __init__(self, config: StabilizerConfig, rest: np.ndarray) -> None:
+        self.filter: PointFilter = make_filter(config.method, config.filter_params())
+        self.position = rest.copy()
+        self.velocity = np.zeros(3)
+        self.raw = rest.copy()
+        self.smoothed = rest.copy()
+        self.last_update_s: float | None = None   # time of the last measurement of this hand
+
+    def reset(self) -> None:
+        self.filter.reset()
+
+    def held(self) -> WandState:
+        self.velocity = np.zeros(3)
+        return WandState(self.position.copy(), self.velocity.copy(), self.raw.copy(), self.smoothed.copy(), False)
+
+
+class WandStabilizer:
+    """Turns SkeletonFrames of the driving body into WandEstimates; rejections counted in `counters`."""
+
+    def __init__(self, config: StabilizerConfig | None = None) -> None:
+        self.config = config or StabilizerConfig()
+        self._rotation = self.config.rotation()
+        self._translation = np.asarray(self.config.camera_translation_m, dtype=np.float64)
+        self._lo = np.asarray(self.config.volume_min_m, dtype=np.float64)
+        self._hi = np.asarray(self.config.volume_max_m, dtype=np.float64)
+        self.counters: dict[str, int] = {k: 0 for k in COUNTER_REASONS}
+        self._left = _Hand(self.config, np.asarray(self.config.rest_left_m, dtype=np.float64))
+        self._right = _Hand(self.config, np.asarray(self.config.rest_right_m, dtype=np.float64))
+        self._t0_ns: int | None = None
+        self._last_stamp_ns: int | None = None
+        self._body_id: int | None = None
+
+    def camera_to_world(self, p_camera: np.ndarray) -> np.ndarray:
+        """World position of a camera-frame point."""
+        return self.config.scale * (self._rotation @ np.asarray(p_camera, dtype=np.float64)) + self._translation
+
+    def _accept_stamp(self, stamp_ns: int) -> bool:
+        if self._last_stamp_ns is not None:
+            if stamp_ns == self._last_stamp_ns:
+                self.counters["stamp_duplicate"] += 1
+                return False
+            if stamp_ns < self._last_stamp_ns:
+                self.counters["stamp_backwards"] += 1
+                return False
+        if self._t0_ns is None:
+            self._t0_ns = stamp_ns
+        self._last_stamp_ns = stamp_ns
+        return True
+
+    def update(self, frame: SkeletonFrame) -> WandEstimate | None:
+        """One frame of the driving body → wands; None when the frame is rejected (stamp order)."""
+        if not self._accept_stamp(frame.stamp_ns):
+            return None
+        if self._body_id is not None and frame.body_id != self._body_id:
+            self.counters["body_switch"] += 1
+            self._left.reset()
+            self._right.reset()
+        self._body_id = frame.body_id
+        t_s = (frame.stamp_ns - self._t0_ns) * 1e-9  # type: ignore[operator]
+        left = self._update_hand(self._left, frame, self.config.left_joint, t_s)
+        right = self._update_hand(self._right, frame, self.config.right_joint, t_s)
+        return WandEstimate(frame.stamp_ns, frame.body_id, left, right)
+
+    def hold(self, stamp_ns: int) -> WandEstimate | None:
+        """No body this frame: both wands hold (tracked=False); None before any body or for a bad stamp."""
+        if self._body_id is None or not self._accept_stamp(int(stamp_ns)):
+            return None
+        return WandEstimate(int(stamp_ns), self._body_id, self._left.held(), self._right.held())
+
+    def _update_hand(self, hand: _Hand, frame: SkeletonFrame, joint: str, t_s: float) -> WandState:
+        if not frame.has_joint(joint):
+            self.counters["missing_joint"] += 1
+            return hand.held()
+        i = frame.index(joint)
+        p_cam = frame.positions[i].astype(np.float64)
+        state = int(frame.tracking_state[i])
+        if not np.all(np.isfinite(p_cam)):
+            self.counters["nonfinite"] += 1
+            return hand.held()
+        if state == TrackingState.NOT_TRACKED:
+            self.counters["not_tracked"] += 1
+            return hand.held()
+        p = self.camera_to_world(p_cam)
+        if np.any(p < self._lo) or np.any(p > self._hi):
+            self.counters["out_of_volume"] += 1
+            return hand.held()
+        weight = 1.0
+        if state == TrackingState.INFERRED:
+            self.counters["inferred"] += 1
+            weight = self.config.inferred_weight
+        if hand.last_update_s is not None and t_s - hand.last_update_s > self.config.max_gap_s:
+            self.counters["gap_reset"] += 1
+            hand.reset()
+        pos, vel = hand.filter.update(t_s, p, weight)
+        hand.raw = p
+        hand.smoothed = hand.filter.smoothed
+        if hand.last_update_s is not None:
+            # clamps use the time since this hand's last measurement, at most MAX_CLAMP_DT_S, so after a
+            # gap or a body switch the wand slews from where it was held instead of jumping
+            dt = min(max(t_s - hand.last_update_s, 1e-6), MAX_CLAMP_DT_S)
+            pos, vel = self._clamp(hand, pos, vel, dt)
+        hand.position, hand.velocity = pos, vel
+        hand.last_update_s = t_s
+        return WandState(pos.copy(), vel.copy(), p.copy(), hand.smoothed.copy(), True)
+
+    def _clamp(self, hand: _Hand, pos: np.ndarray, vel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Speed clamp on velocity and on the position step, acceleration clamp on the velocity change."""
+        vmax, amax = self.config.max_speed_mps, self.config.max_accel_mps2
+        speed = float(np.linalg.norm(vel))
+        if speed > vmax:
+            vel = vel * (vmax / speed)
+            self.counters["speed_clamped"] += 1
+        dv = vel - hand.velocity
+        dv_norm = float(np.linalg.norm(dv))
+        if dv_norm > amax * dt:
+            vel = hand.velocity + dv * (amax * dt / dv_norm)
+            self.counters["accel_clamped"] += 1
+        step = pos - hand.position
+        step_norm = float(np.linalg.norm(step))
+        if step_norm > vmax * dt:
+            pos = hand.position + step * (vmax * dt / step_norm)
+            self.counters["speed_clamped"] += 1
+        return pos, vel

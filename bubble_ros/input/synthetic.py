@@ -1,0 +1,375 @@
+"""Scripted gestures of the paper (Figs 10a-f, 11b/14c) on a standing body, plus a seeded Kinect-like noise model."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Callable, Iterator
+
+import numpy as np
+
+from bubble_ros.input.errors import InputError
+from bubble_ros.input.skeleton import JOINT_INDEX, JOINT_NAMES, SkeletonFrame, TrackingState
+
+
+class Gesture(Enum):
+    """Scripted wrist motions: Kim & Park 2017 Figure 10 a-f and the single-wand lift of Figs 11b/14c."""
+
+    STRAIGHT = "straight"                          # 10a: straight strokes, few redirections
+    ONE_HAND_CIRCLE = "one_hand_circle"            # 10b: left hand circles, right hand straight
+    BOTH_CIRCLE = "both_circle"                    # 10c: both hands circle
+    TWISTED_REDIRECTIONS = "twisted_redirections"  # 10d: sudden, twisted redirections
+    UP_DOWN = "up_down"                            # 10e: many sudden up-and-down moves
+    LIFT_FROM_BOTTOM = "lift_from_bottom"          # 10f: both hands lifted from the bottom
+    SINGLE_WAND_LIFT = "single_wand_lift"          # 11b/14c: one hand lifts a single wand
+
+
+Offset = Callable[[float], np.ndarray]
+
+
+def _min_jerk(tau: float) -> float:
+    """Minimum-jerk profile 0→1 on tau∈[0,1] (zero speed and acceleration at both ends)."""
+    tau = min(max(tau, 0.0), 1.0)
+    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+
+
+@dataclass
+class _Track:
+    """Piecewise wrist offset from the rest pose: a list of (t0, t1, f(t)) segments, held outside them."""
+
+    segments: list[tuple[float, float, Offset]] = field(default_factory=list)
+    events_s: list[float] = field(default_factory=list)   # sudden redirections (for overshoot scoring)
+
+    @property
+    def end_s(self) -> float:
+        return self.segments[-1][1] if self.segments else 0.0
+
+    def end_point(self) -> np.ndarray:
+        return self.segments[-1][2](self.segments[-1][1]) if self.segments else np.zeros(3)
+
+    def hold(self, duration: float) -> "_Track":
+        p, t0 = self.end_point().copy(), self.end_s
+        self.segments.append((t0, t0 + duration, lambda t, p=p: p))
+        return self
+
+    def min_jerk(self, target: tuple[float, float, float], duration: float) -> "_Track":
+        a, b, t0 = self.end_point().copy(), np.asarray(target, float), self.end_s
+        self.segments.append((t0, t0 + duration,
+                              lambda t, a=a, b=b, t0=t0: a + (b - a) * _min_jerk((t - t0) / duration)))
+        return self
+
+    def polyline(self, points: list[tuple[float, float, float]], speed: float, sudden: bool = True) -> "_Track":
+        """Constant-speed straight strokes through points; each corner is a sudden redirection."""
+        for q in points:
+            a, b, t0 = self.end_point().copy(), np.asarray(q, float), self.end_s
+            duration = max(float(np.linalg.norm(b - a)) / speed, 1e-3)
+            self.segments.append((t0, t0 + duration,
+                                  lambda t, a=a, b=b, t0=t0, d=duration: a + (b - a) * ((t - t0) / d)))
+            if sudden:
+                self.events_s.append(t0 + duration)
+        return self
+
+    def circle(self, centre: tuple[float, float, float], turns: float, duration: float, sign: float) -> "_Track":
+        """Circle in the frontal (x-y) plane about centre, starting at the current point, min-jerk angle."""
+        start, t0, c = self.end_point().copy(), self.end_s, np.asarray(centre, float)
+        r0 = start - c
+        radius, phase = float(np.hypot(r0[0], r0[1])), float(np.arctan2(r0[1], r0[0]))
+
+        def f(t: float, t0=t0) -> np.ndarray:
+            ang = phase + sign * 2.0 * np.pi * turns * _min_jerk((t - t0) / duration)
+            return np.array([c[0] + radius * np.cos(ang), c[1] + radius * np.sin(ang), start[2]])
+        self.segments.append((t0, t0 + duration, f))
+        return self
+
+    def __call__(self, t: float) -> np.ndarray:
+        for t0, t1, f in self.segments:
+            if t <= t1:
+                return f(max(t, t0))
+        return self.end_point()
+
+
+def _tracks(gesture: Gesture) -> tuple[_Track, _Track]:
+    """Left and right wrist offsets (metres, camera axes) from the rest pose; 1 s still at both ends."""
+    left, right = _Track(), _Track()
+    left.segments.append((0.0, 1.0, lambda t: np.zeros(3)))
+    right.segments.append((0.0, 1.0, lambda t: np.zeros(3)))
+    if gesture is Gesture.STRAIGHT:
+        for tr, s in ((left, 1.0), (right, 1.0)):
+            tr.min_jerk((0.25 * s, 0.1, 0.05), 1.5).hold(1.0).min_jerk((0.0, 0.0, 0.0), 1.5).hold(1.0)
+    elif gesture is Gesture.ONE_HAND_CIRCLE:
+        left.circle((0.2, 0.0, 0.0), 2.0, 4.0, +1.0).hold(1.0)
+        right.min_jerk((0.2, 0.1, 0.05), 2.0).min_jerk((0.0, 0.0, 0.0), 2.0).hold(1.0)
+    elif gesture is Gesture.BOTH_CIRCLE:
+        left.circle((0.2, 0.0, 0.0), 2.0, 4.0, +1.0).hold(1.0)
+        right.circle((-0.2, 0.0, 0.0), 2.0, 4.0, -1.0).hold(1.0)
+    elif gesture is Gesture.TWISTED_REDIRECTIONS:
+        zig = [(0.25, 0.15, 0.0), (0.05, 0.30, -0.10), (0.30, 0.05, -0.15), (0.0, 0.25, 0.05),
+               (0.28, -0.05, -0.10), (0.10, 0.22, 0.0), (0.32, 0.12, -0.12), (0.0, 0.0, 0.0)]
+        zig = zig + [(0.6 * x, 0.8 * y, z) for x, y, z in zig]
+        left.polyline(zig, 1.2).hold(1.0)
+        right.hold(0.25).polyline([(-x, y, z) for x, y, z in reversed(zig[:-1])] + [(0.0, 0.0, 0.0)], 1.2)
+    elif gesture is Gesture.UP_DOWN:
+        pts = []
+        for k in range(5):
+            pts += [(0.03 * k, 0.2, -0.05), (0.03 * k, -0.2, -0.05)]
+        pts += [(0.0, 0.0, 0.0)]
+        left.polyline(pts, 0.8).hold(1.0)
+        right.polyline([(-x, y, z) for x, y, z in pts], 0.8).hold(1.0)
+    elif gesture is Gesture.LIFT_FROM_BOTTOM:
+        for tr in (left, right):
+            tr.min_jerk((0.0, -0.3, 0.2), 1.0).hold(0.5).polyline([(0.0, 0.35, 0.0)], 0.8).hold(1.0)
+            tr.min_jerk((0.0, -0.3, 0.2), 1.5).polyline([(0.0, 0.35, 0.0)], 1.2).hold(1.0)
+    elif gesture is Gesture.SINGLE_WAND_LIFT:
+        left.min_jerk((0.1, -0.32, 0.3), 1.0).hold(5.5)
+        right.min_jerk((-0.05, -0.3, 0.2), 1.0).hold(0.5).min_jerk((-0.2, 0.4, 0.0), 2.0).hold(0.5)
+        right.min_jerk((0.1, 0.35, -0.1), 1.0).hold(1.0)
+    else:  # pragma: no cover - exhaustive over Gesture
+        raise InputError(f"unknown gesture {gesture!r}")
+    end = max(left.end_s, right.end_s)
+    for tr in (left, right):
+        if tr.end_s < end:
+            tr.hold(end - tr.end_s)
+    return left, right
+
+
+# Standing body template: offsets from the pelvis, camera axes (x right, y up, z away), facing the camera.
+_TEMPLATE = {
+    "pelvis": (0, 0, 0), "spine_navel": (0, 0.20, 0), "spine_chest": (0, 0.40, 0), "neck": (0, 0.60, 0),
+    "clavicle_left": (-0.05, 0.55, 0), "shoulder_left": (-0.18, 0.52, 0),
+    "clavicle_right": (0.05, 0.55, 0), "shoulder_right": (0.18, 0.52, 0),
+    "hip_left": (-0.10, -0.05, 0), "knee_left": (-0.10, -0.48, -0.02), "ankle_left": (-0.10, -0.88, 0),
+    "foot_left": (-0.10, -0.93, -0.10),
+    "hip_right": (0.10, -0.05, 0), "knee_right": (0.10, -0.48, -0.02), "ankle_right": (0.10, -0.88, 0),
+    "foot_right": (0.10, -0.93, -0.10),
+    "head": (0, 0.75, 0), "nose": (0, 0.73, -0.10), "eye_left": (-0.03, 0.78, -0.08),
+    "ear_left": (-0.07, 0.76, 0), "eye_right": (0.03, 0.78, -0.08), "ear_right": (0.07, 0.76, 0),
+}
+_REST_WRIST = {"left": np.array([-0.30, 0.35, -0.35]), "right": np.array([0.30, 0.35, -0.35])}
+_UPPER_ARM_M, _FOREARM_M = 0.30, 0.27
+_HAND_JOINTS = {side: [JOINT_INDEX[f"{j}_{side}"] for j in ("wrist", "hand", "handtip", "thumb")]
+                for side in ("left", "right")}
+
+
+def _elbow(shoulder: np.ndarray, wrist: np.ndarray, outward: float) -> np.ndarray:
+    """Two-link IK: elbow bent down and outward so the arm keeps its segment lengths."""
+    d = wrist - shoulder
+    dist = float(np.linalg.norm(d))
+    axis = d / max(dist, 1e-9)
+    dist = min(dist, _UPPER_ARM_M + _FOREARM_M - 1e-4)
+    along = (dist * dist + _UPPER_ARM_M ** 2 - _FOREARM_M ** 2) / (2.0 * dist)
+    height = np.sqrt(max(_UPPER_ARM_M ** 2 - along * along, 0.0))
+    bend = np.array([outward, -1.0, 0.2])
+    bend -= axis * float(bend @ axis)
+    bend /= max(float(np.linalg.norm(bend)), 1e-9)
+    return shoulder + axis * along + bend * height
+
+
+def body_pose(pelvis: np.ndarray, wrist_left: np.ndarray, wrist_right: np.ndarray) -> np.ndarray:
+    """All 32 joint positions (float64 (32,3)) of a standing body with the given wrist positions."""
+    p = np.zeros((len(JOINT_NAMES), 3))
+    for name, off in _TEMPLATE.items():
+        p[JOINT_INDEX[name]] = pelvis + np.asarray(off, float)
+    for side, wrist, outward in (("left", wrist_left, -1.0), ("right", wrist_right, 1.0)):
+        sh = p[JOINT_INDEX[f"shoulder_{side}"]]
+        el = _elbow(sh, wrist, outward)
+        fore = (wrist - el) / max(float(np.linalg.norm(wrist - el)), 1e-9)
+        p[JOINT_INDEX[f"elbow_{side}"]] = el
+        p[JOINT_INDEX[f"wrist_{side}"]] = wrist
+        p[JOINT_INDEX[f"hand_{side}"]] = wrist + 0.08 * fore
+        p[JOINT_INDEX[f"handtip_{side}"]] = wrist + 0.16 * fore
+        p[JOINT_INDEX[f"thumb_{side}"]] = wrist + 0.06 * fore + np.array([0.0, 0.03, 0.0])
+    return p
+
+
+@dataclass(frozen=True)
+class KinectNoise:
+    """Kinect-like noise: σ_axial(z) = a + b·z² (Khoshelham & Oude Elberink 2012), lateral a fraction of it."""
+
+    axial_a_m: float = 1.5e-3          # σ at zero range
+    axial_b_per_m: float = 1.5e-3      # quadratic growth: 2.5 mm at 0.8 m, 11 mm at 2.5 m, 39 mm at 5 m
+    lateral_ratio: float = 0.5
+    correlation: float = 0.5           # AR(1) coefficient of the jitter between frames
+    drop_probability: float = 0.02     # whole frame missing
+    body_loss_probability: float = 0.003   # per frame: body disappears for 5..30 frames
+    p_tracked_to_inferred: float = 0.015
+    p_inferred_to_tracked: float = 0.2
+    p_inferred_to_lost: float = 0.1
+    p_lost_to_tracked: float = 0.15
+    inferred_noise_gain: float = 2.0
+    inferred_bias_m: float = 0.03
+    crossing_outlier_probability: float = 0.04   # per frame while the hand is in front of the torso
+    crossing_outlier_frames: tuple[int, int] = (2, 6)
+
+    def sigma(self, z_m: np.ndarray) -> np.ndarray:
+        """Axial jitter σ (m) at range z."""
+        return self.axial_a_m + self.axial_b_per_m * np.square(z_m)
+
+
+@dataclass
+class SyntheticSample:
+    """One camera frame: the noisy bodies as the tracker reports them (empty when dropped) and the truth."""
+
+    noisy: list[SkeletonFrame]
+    truth: SkeletonFrame
+    dropped: bool = False
+
+
+class SyntheticSource:
+    """Deterministic stream of SyntheticSamples at rate_hz; the same seed gives identical output."""
+
+    BODY_ID = 1
+    SECOND_BODY_ID = 2
+
+    def __init__(self, gesture: Gesture, seed: int, rate_hz: float = 30.0, duration_s: float | None = None,
+                 distance_m: float = 2.5, noise: KinectNoise | None = None, second_visitor: bool = False,
+                 start_ns: int = 1_000_000_000) -> None:
+        if not isinstance(gesture, Gesture):
+            raise InputError(f"gesture must be a Gesture, got {gesture!r}")
+        if not 1.0 <= rate_hz <= 240.0:
+            raise InputError(f"rate_hz must be in [1, 240], got {rate_hz}")
+        if not 0.5 <= distance_m <= 6.0:
+            raise InputError(f"distance_m must be in [0.5, 6], got {distance_m}")
+        self.gesture, self.seed, self.rate_hz = gesture, int(seed), float(rate_hz)
+        self.left_track, self.right_track = _tracks(gesture)
+        self.duration_s = float(duration_s) if duration_s is not None else self.left_track.end_s
+        if self.duration_s <= 0.0:
+            raise InputError(f"duration_s must be > 0, got {duration_s}")
+        self.noise = noise or KinectNoise()
+        self.pelvis = np.array([0.0, -0.10, distance_m])
+        self.second_visitor = second_visitor
+        self.start_ns = int(start_ns)
+
+    @property
+    def events_s(self) -> dict[str, list[float]]:
+        """Times (s from start) of sudden redirections per hand, for overshoot scoring."""
+        return {"left": list(self.left_track.events_s), "right": list(self.right_track.events_s)}
+
+    def __len__(self) -> int:
+        return int(np.floor(self.duration_s * self.rate_hz)) + 1
+
+    def truth_wrists(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free wrist positions (camera frame) at time t_s from the start."""
+        return (self.pelvis + _REST_WRIST["left"] + self.left_track(t_s),
+                self.pelvis + _REST_WRIST["right"] + self.right_track(t_s))
+
+    def __iter__(self) -> Iterator[SyntheticSample]:
+        rng = np.random.default_rng(self.seed)
+        nz = self.noise
+        n_joints = len(JOINT_NAMES)
+        jitter = _Jitter(nz, n_joints)
+        jitter2 = _Jitter(nz, n_joints)
+        hands = {side: _HandNoise(side) for side in ("left", "right")}
+        body_lost_frames = 0
+        period_ns = 1e9 / self.rate_hz
+        for k in range(len(self)):
+            t = k / self.rate_hz
+            stamp = self.start_ns + int(round(k * period_ns))
+            truth_pos = body_pose(self.pelvis, *self.truth_wrists(t))
+            truth = SkeletonFrame(stamp, self.BODY_ID, JOINT_NAMES, truth_pos, np.ones(n_joints, np.float32),
+                                  np.full(n_joints, TrackingState.TRACKED, np.uint8))
+            # Random draws happen every frame in a fixed order so the stream stays reproducible.
+            offsets = jitter.step(rng, truth_pos)
+            noisy_pos = truth_pos + offsets
+            states = np.full(n_joints, TrackingState.TRACKED, np.uint8)
+            conf = np.ones(n_joints, np.float32)
+            u = rng.random(6)   # [0,1] state chains, [2,3] outlier starts, [4] frame drop, [5] body loss
+            for i, hand in enumerate(hands.values()):
+                hand.step(rng, nz, u[i], u[2 + i], self.pelvis, truth_pos, offsets, noisy_pos, states, conf)
+            dropped = bool(u[4] < nz.drop_probability)
+            if body_lost_frames > 0:
+                body_lost_frames -= 1
+            elif u[5] < nz.body_loss_probability:
+                body_lost_frames = int(rng.integers(5, 31))
+            frames: list[SkeletonFrame] = []
+            if not dropped and body_lost_frames == 0:
+                frames.append(SkeletonFrame(stamp, self.BODY_ID, JOINT_NAMES, noisy_pos, conf, states))
+            if self.second_visitor:
+                pose2 = _idle_pose(t)
+                pos2 = pose2 + jitter2.step(rng, pose2)
+                if not dropped:
+                    frames.append(SkeletonFrame(stamp, self.SECOND_BODY_ID, JOINT_NAMES, pos2,
+                                                np.ones(n_joints, np.float32),
+                                                np.full(n_joints, TrackingState.TRACKED, np.uint8)))
+            yield SyntheticSample(noisy=frames, truth=truth, dropped=dropped)
+
+
+_SECOND_PELVIS = np.array([0.9, -0.1, 3.6])
+_CONFIDENCE = {TrackingState.TRACKED: 1.0, TrackingState.INFERRED: 0.5, TrackingState.NOT_TRACKED: 0.0}
+
+
+def _idle_pose(t: float) -> np.ndarray:
+    """A bystander farther back, arms down, swaying slightly."""
+    sway = 0.05 * np.sin(2.0 * np.pi * 0.3 * t)
+    p = _SECOND_PELVIS
+    return body_pose(p, p + np.array([-0.22, -0.15 + sway, -0.05]), p + np.array([0.22, -0.15 - sway, -0.05]))
+
+
+class _Jitter:
+    """Depth-dependent AR(1) jitter of every joint (axial σ(z), lateral a fraction of it)."""
+
+    def __init__(self, noise: KinectNoise, n_joints: int) -> None:
+        self.noise = noise
+        self.state = np.zeros((n_joints, 3))
+        self.innovation = np.sqrt(1.0 - noise.correlation ** 2)
+        self.axes = np.array([noise.lateral_ratio, noise.lateral_ratio, 1.0])
+
+    def step(self, rng: np.random.Generator, truth: np.ndarray) -> np.ndarray:
+        nz = self.noise
+        self.state = nz.correlation * self.state + self.innovation * rng.standard_normal(self.state.shape)
+        return self.state * (nz.sigma(truth[:, 2])[:, None] * self.axes)
+
+
+class _HandNoise:
+    """Tracking-state chain, inferred bias, body-crossing outliers and lost-joint freezing of one hand."""
+
+    def __init__(self, side: str) -> None:
+        self.idx = _HAND_JOINTS[side]
+        self.state = TrackingState.TRACKED
+        self.bias = np.zeros(3)
+        self.outlier_frames = 0
+        self.outlier_offset = np.zeros(3)
+        self.outlier_state = TrackingState.TRACKED
+        self.last_reported: np.ndarray | None = None
+
+    def _advance_state(self, rng: np.random.Generator, nz: KinectNoise, r: float) -> None:
+        st = self.state
+        if st is TrackingState.TRACKED and r < nz.p_tracked_to_inferred:
+            st = TrackingState.INFERRED
+            self.bias = rng.normal(0.0, nz.inferred_bias_m, 3)
+        elif st is TrackingState.INFERRED:
+            if r < nz.p_inferred_to_tracked:
+                st = TrackingState.TRACKED
+            elif r < nz.p_inferred_to_tracked + nz.p_inferred_to_lost:
+                st = TrackingState.NOT_TRACKED
+        elif st is TrackingState.NOT_TRACKED and r < nz.p_lost_to_tracked:
+            st = TrackingState.TRACKED
+        self.state = st
+
+    def step(self, rng: np.random.Generator, nz: KinectNoise, r_state: float, r_outlier: float,
+             pelvis: np.ndarray, truth: np.ndarray, offsets: np.ndarray, noisy: np.ndarray,
+             states: np.ndarray, conf: np.ndarray) -> None:
+        """Write this hand's joints of one noisy frame in place."""
+        self._advance_state(rng, nz, r_state)
+        idx, st = self.idx, self.state
+        wrist = truth[idx[0]]
+        in_front = (abs(wrist[0] - pelvis[0]) < 0.2 and pelvis[1] - 0.1 < wrist[1] < pelvis[1] + 0.6
+                    and wrist[2] > pelvis[2] - 0.45)
+        if self.outlier_frames == 0 and in_front and r_outlier < nz.crossing_outlier_probability:
+            lo, hi = nz.crossing_outlier_frames
+            self.outlier_frames = int(rng.integers(lo, hi + 1))
+            towards = (pelvis[2] - 0.12 - wrist[2]) * rng.uniform(0.3, 0.7)   # snaps toward the torso
+            self.outlier_offset = np.array([rng.normal(0, 0.03), rng.normal(0, 0.03), towards])
+            self.outlier_state = TrackingState.TRACKED if rng.random() < 0.5 else TrackingState.INFERRED
+        reported = st
+        if st is TrackingState.INFERRED:
+            noisy[idx] = truth[idx] + self.bias + nz.inferred_noise_gain * offsets[idx]
+        if self.outlier_frames > 0:
+            noisy[idx] += self.outlier_offset
+            self.outlier_frames -= 1
+            if st is TrackingState.TRACKED:
+                reported = self.outlier_state
+        if st is TrackingState.NOT_TRACKED:
+            noisy[idx] = self.last_reported if self.last_reported is not None else truth[idx]
+        else:
+            self.last_reported = noisy[idx].copy()
+        states[idx] = reported
+        conf[idx] = _CONFIDENCE[TrackingState(reported)]

@@ -1,0 +1,111 @@
+"""bag_player node: publishes a bag's topics at recorded timing, scaled, or as fast as subscribers take them."""
+from __future__ import annotations
+
+import time
+from enum import Enum
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+
+from bubble_ros.io.bags import BagReader
+from bubble_ros.io.errors import BagError
+from bubble_ros.nodes.bag_recorder import TOPIC_QOS, _import_type
+from bubble_ros.nodes import qos
+from bubble_ros.nodes.params import Param, ParameterError, declare
+from bubble_ros.nodes.runner import run_node
+
+
+class Pacing(Enum):
+    """How the player spaces messages."""
+
+    RECORDED = "recorded"   # recorded timing times `rate`
+    FAST = "fast"           # as fast as the matched subscribers acknowledge (reliable topics)
+
+
+PARAMS = (
+    Param("bag", "", "Bag directory or .mcap file to play."),
+    Param("topics", [""], "Topics to publish ([''] = every topic in the bag)."),
+    Param("pacing", Pacing.RECORDED.value, "Message spacing.", choices=[p.value for p in Pacing]),
+    Param("rate", 1.0, "Speed factor for recorded pacing.", low=0.01, high=1000.0),
+    Param("wait_for_subscribers_s", 2.0, "Wait this long for a subscriber on each topic before starting.",
+          low=0.0, high=60.0),
+    Param("loop", False, "Play again from the start when the bag ends."),
+)
+
+
+class BagPlayerNode(Node):
+    """Publishes raw CDR bytes with the bag's types, paced from the bag's log times."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("bag_player", **node_kwargs)
+        self.config = declare(self, PARAMS)
+        path = self.config["bag"]
+        if not path:
+            raise ParameterError("parameter 'bag' is empty; give a bag directory or .mcap file")
+        try:
+            reader = BagReader(path)
+            wanted = {t for t in self.config["topics"] if t}
+            self.messages = [m for m in reader if not wanted or m.topic in wanted]
+            types = {m.topic: m.msgtype for m in self.messages}
+            self.publishers_by_topic = {
+                topic: self.create_publisher(_import_type(msgtype), topic, TOPIC_QOS.get(topic, qos.MESH_QOS))
+                for topic, msgtype in types.items()}
+        except (BagError, ImportError, AttributeError) as exc:
+            raise ParameterError(f"parameter 'bag' = {path!r}: {exc}") from exc
+        self.skipped = dict(reader.counters)
+        self.pacing = Pacing(self.config["pacing"])
+        self.index = 0
+        self._done = not self.messages
+        self._start_wall: float | None = None
+        self._waited_since = time.monotonic()
+        self.create_timer(0.002, self.on_tick)
+        self.get_logger().info(f"playing {len(self.messages)} messages from {path} ({self.pacing.value})")
+
+    def _subscribers_ready(self) -> bool:
+        if time.monotonic() - self._waited_since >= self.config["wait_for_subscribers_s"]:
+            return True
+        return all(pub.get_subscription_count() > 0 for pub in self.publishers_by_topic.values())
+
+    def on_tick(self) -> None:
+        if self._done:
+            return
+        if self._start_wall is None:
+            if not self._subscribers_ready():
+                return
+            self._start_wall = time.monotonic()
+        first = self.messages[0].stamp_ns
+        if self.pacing is Pacing.FAST:
+            due = len(self.messages)
+        else:
+            elapsed_ns = (time.monotonic() - self._start_wall) * 1e9 * self.config["rate"]
+            due = self.index
+            while due < len(self.messages) and self.messages[due].stamp_ns - first <= elapsed_ns:
+                due += 1
+        budget = 20 if self.pacing is Pacing.FAST else len(self.messages)
+        used = set()
+        while self.index < due and budget > 0:
+            message = self.messages[self.index]
+            self.publishers_by_topic[message.topic].publish(message.data)
+            used.add(message.topic)
+            self.index += 1
+            budget -= 1
+        if self.pacing is Pacing.FAST:  # next batch only once the readers have these
+            for topic in used:
+                self.publishers_by_topic[topic].wait_for_all_acked(Duration(seconds=1.0))
+        if self.index >= len(self.messages):
+            if self.config["loop"]:
+                self.index, self._start_wall = 0, None
+            else:
+                self._done = True
+                self.get_logger().info(f"bag done: {self.index} messages published")
+
+    def finished(self) -> bool:
+        return self._done
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(BagPlayerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,24 @@
+"""Topic names and the QoS chosen for each (see README's topic table)."""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+SKELETON = "/bubble/skeleton"
+SKELETON_TRUTH = "/bubble/skeleton/ground_truth"
+WANDS = "/bubble/wands"
+FILM_MESH = "/bubble/film/mesh"
+FILM_TOPOLOGY = "/bubble/film/topology"
+DROPLETS = "/bubble/droplets"
+DIAGNOSTICS = "/diagnostics"
+SCENE = "/bubble/scene"
+
+# Tracking: newest sample matters, a lost one is replaced 33 ms later.
+SKELETON_QOS = qos_profile_sensor_data
+# Wands drive the simulation step by step: every message counts.
+WANDS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+MESH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+# Topology and configuration: a late joiner must get the current one.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)

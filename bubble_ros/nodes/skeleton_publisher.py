@@ -1,0 +1,177 @@
+"""skeleton_publisher node: tracked bodies from a synthetic script, a bag, a Kinect driver or an SDK."""
+from __future__ import annotations
+
+from enum import Enum
+from typing import Iterator
+
+from rclpy.node import Node
+
+from bubble_ros.input.errors import InputError
+from bubble_ros.input.synthetic import Gesture, SyntheticSource
+from bubble_ros.io import messages as conv
+from bubble_ros.nodes import qos
+from bubble_ros.nodes.params import Param, ParameterError, declare
+from bubble_ros.nodes.runner import run_node
+from bubble_ros_msgs.msg import Skeleton
+
+
+class SourceKind(Enum):
+    """Where skeletons come from."""
+
+    SYNTHETIC = "synthetic"   # scripted paper gestures + Kinect-like noise, with ground truth
+    BAG = "bag"               # the skeleton topic of a recorded bag, at recorded timing
+    MARKERS = "markers"       # Azure Kinect ROS driver body-tracking MarkerArray
+    NITE2 = "nite2"           # Kinect v1 / Xtion through OpenNI2 + NiTE2 (optional extra)
+    MEDIAPIPE = "mediapipe"   # webcam + a user-supplied MediaPipe pose model (optional extra)
+
+
+PARAMS = (
+    Param("source", "synthetic", "Skeleton source.", choices=[k.value for k in SourceKind]),
+    Param("gesture", "straight", "Synthetic gesture (paper Fig. 10a-f, 11b).", choices=[g.value for g in Gesture]),
+    Param("seed", 1, "Seed of the synthetic noise.", low=0, high=2**31 - 1),
+    Param("rate_hz", 30.0, "Synthetic camera rate.", low=1.0, high=240.0),
+    Param("duration_s", 0.0, "Synthetic script length (0 = the gesture's own length).", low=0.0, high=86400.0),
+    Param("loop", False, "Start the synthetic script or bag again when it ends (a day-long stand-in)."),
+    Param("second_visitor", False, "Add a second, farther visitor to the synthetic scene."),
+    Param("speed", 1.0, "Playback speed: 1 = real time, 2 = twice as fast (synthetic and bag).", low=0.01, high=100.0),
+    Param("exit_when_done", True, "Exit once a finite source has been published (ignored with loop)."),
+    Param("bag_path", "", "Bag directory or .mcap file for source=bag."),
+    Param("bag_topic", qos.SKELETON, "Skeleton topic inside the bag."),
+    Param("markers_topic", "/body_tracking_data", "MarkerArray topic for source=markers."),
+    Param("model_path", "", "Pose model file for source=mediapipe."),
+    Param("device", "", "Camera device/URI for source=nite2 or mediapipe ('' = first found)."),
+    Param("frame_id", "camera", "Frame of the published skeletons."),
+)
+
+
+class SkeletonPublisherNode(Node):
+    """Publishes one Skeleton per visible body on /bubble/skeleton (sensor-data QoS)."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("skeleton_publisher", **node_kwargs)
+        self.config = declare(self, PARAMS)
+        self.kind = SourceKind(self.config["source"])
+        self.pub = self.create_publisher(Skeleton, qos.SKELETON, qos.SKELETON_QOS)
+        self.truth_pub = None
+        self.published = 0
+        self._done = False
+        self._queue: Iterator = iter(())
+        try:
+            self._start()
+        except InputError as exc:
+            raise ParameterError(f"parameter 'source' = {self.kind.value!r}: {exc}") from exc
+
+    def _start(self) -> None:
+        if self.kind is SourceKind.SYNTHETIC:
+            self.truth_pub = self.create_publisher(Skeleton, qos.SKELETON_TRUTH, qos.SKELETON_QOS)
+            self._loops = 0
+            self._source = self._synthetic(start_ns=1_000_000_000)
+            self._queue = iter(self._source)
+            period = 1.0 / (self.config["rate_hz"] * self.config["speed"])
+            self.create_timer(period, self._on_synthetic_tick)
+        elif self.kind is SourceKind.BAG:
+            self._start_bag()
+        elif self.kind is SourceKind.MARKERS:
+            from visualization_msgs.msg import MarkerArray
+
+            from bubble_ros.input.markers import MarkerBridge
+
+            self._bridge = MarkerBridge()
+            self.create_subscription(MarkerArray, self.config["markers_topic"], self._on_markers,
+                                     qos.SKELETON_QOS)
+        else:
+            from bubble_ros.input.optional_sources import open_optional_source
+
+            self._device = open_optional_source(self.kind.value, model_path=self.config["model_path"],
+                                                device=self.config["device"])
+            self.create_timer(1.0 / self.config["rate_hz"], self._on_device_tick)
+
+    def _synthetic(self, start_ns: int) -> SyntheticSource:
+        duration = self.config["duration_s"] or None
+        return SyntheticSource(Gesture(self.config["gesture"]), seed=self.config["seed"] + self._loops,
+                               rate_hz=self.config["rate_hz"], duration_s=duration,
+                               second_visitor=self.config["second_visitor"], start_ns=start_ns)
+
+    def _publish(self, frame) -> None:
+        self.pub.publish(conv.skeleton_to_msg(frame, self.config["frame_id"]))
+        self.published += 1
+
+    def _on_synthetic_tick(self) -> None:
+        if self._done:
+            return
+        sample = next(self._queue, None)
+        if sample is None:
+            if not self.config["loop"]:
+                self._done = True
+                self.get_logger().info(f"synthetic script done: {self.published} skeletons published")
+                return
+            self._loops += 1
+            self._source = self._synthetic(start_ns=self._last_stamp_ns + int(1e9 / self.config["rate_hz"]))
+            self._queue = iter(self._source)
+            sample = next(self._queue)
+        self._last_stamp_ns = sample.truth.stamp_ns
+        for frame in sample.noisy:
+            self._publish(frame)
+        self.truth_pub.publish(conv.skeleton_to_msg(sample.truth, self.config["frame_id"]))
+
+    # --- bag --------------------------------------------------------------------------------------
+    def _start_bag(self) -> None:
+        from bubble_ros.io.bags import BagReader
+        from bubble_ros.io.errors import BagError
+
+        path = self.config["bag_path"]
+        if not path:
+            raise ParameterError("parameter 'bag_path' is empty; source=bag needs a bag directory or .mcap file")
+        try:
+            reader = BagReader(path)
+            self._bag = [(stamp, raw) for topic, _type, stamp, raw in reader.messages(topics=[self.config["bag_topic"]])]
+        except BagError as exc:
+            raise ParameterError(f"parameter 'bag_path' = {path!r}: {exc}") from exc
+        if not self._bag:
+            raise ParameterError(f"parameter 'bag_topic' = {self.config['bag_topic']!r}: no messages in {path}")
+        self._bag_index = 0
+        self._bag_clock_start = None
+        self.create_timer(0.002, self._on_bag_tick)
+        self.get_logger().info(f"replaying {len(self._bag)} skeletons from {path}")
+
+    def _on_bag_tick(self) -> None:
+        if self._done:
+            return
+        now = self.get_clock().now().nanoseconds
+        first_stamp = self._bag[0][0]
+        if self._bag_clock_start is None:
+            self._bag_clock_start = now
+        elapsed = (now - self._bag_clock_start) * self.config["speed"]
+        while self._bag_index < len(self._bag) and self._bag[self._bag_index][0] - first_stamp <= elapsed:
+            self.pub.publish(self._bag[self._bag_index][1])
+            self.published += 1
+            self._bag_index += 1
+        if self._bag_index >= len(self._bag):
+            if self.config["loop"]:
+                self._bag_index, self._bag_clock_start = 0, None
+            else:
+                self._done = True
+                self.get_logger().info(f"bag done: {self.published} skeletons published")
+
+    # --- live cameras -----------------------------------------------------------------------------
+    def _on_markers(self, msg) -> None:
+        stamp_markers = [(m.id, m.pose.position.x, m.pose.position.y, m.pose.position.z,
+                          conv.stamp_to_ns(m.header.stamp)) for m in msg.markers]
+        for frame in self._bridge.convert(stamp_markers):
+            self._publish(frame)
+
+    def _on_device_tick(self) -> None:
+        for frame in self._device.poll(self.get_clock().now().nanoseconds):
+            self._publish(frame)
+
+    def finished(self) -> bool:
+        """True once a finite source is exhausted and the node should exit."""
+        return self._done and self.config["exit_when_done"] and not self.config["loop"]
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SkeletonPublisherNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
