@@ -5,9 +5,9 @@ from bubble_ros.input.markers import MarkerAxes, MarkerBridge
 from bubble_ros.input.skeleton import JOINT_INDEX, TrackingState
 
 
-def test_ids_map_to_bodies_and_k4abt_joints_with_y_flipped():
-    markers = [(107, -0.3, -0.2, 2.1, 500), (114, 0.3, -0.25, 2.2, 500), (100, 0.0, 0.1, 2.5, 499),
-               (207, 1.0, 0.0, 3.0, 600)]
+def test_ids_map_to_bodies_and_k4abt_joints_rotated_from_optical():
+    markers = [(107, 0.3, -0.2, 2.1, 500), (114, -0.3, -0.25, 2.2, 500), (100, 0.0, 0.1, 2.5, 499),
+               (207, -1.0, 0.0, 3.0, 600)]
     c = MarkerBridge()
     frames = c.convert(markers)
     assert [f.body_id for f in frames] == [1, 2]

@@ -53,7 +53,9 @@ def test_camera_to_world_applies_rotation_translation_and_scale():
 
 def test_default_camera_puts_the_visitor_at_the_world_origin():
     s = stab()
-    np.testing.assert_allclose(s.camera_to_world([0.0, -0.1, 2.5]), [0.0, 0.95, 0.0], atol=1e-12)
+    np.testing.assert_allclose(s.camera_to_world([0.0, -0.1, 2.5]), [0.0, 0.0, 0.95], atol=1e-12)
+    # Kinect space (x to the sensor's left) -> REP-103 world (z up): the sensor's left is world +y.
+    np.testing.assert_allclose(s.camera_to_world([0.3, 0.25, 2.15]), [-0.35, 0.3, 1.3], atol=1e-12)
 
 
 def test_counters_have_a_fixed_layout():

@@ -18,8 +18,8 @@ MARKER_ID_STRIDE = 100
 class MarkerAxes(Enum):
     """Axis convention of the marker positions."""
 
-    OPTICAL_Y_DOWN = "optical"   # K4A depth camera: x right, y down, z forward → y is negated
-    Y_UP = "y_up"                # already x right, y up, z away
+    OPTICAL_Y_DOWN = "optical"   # K4A depth camera: x right, y down, z forward → x and y negated (180° about z)
+    Y_UP = "y_up"                # already Kinect camera space: x to the sensor's left, y up, z away
 
 
 Marker = tuple[int, float, float, float, int]
@@ -46,7 +46,7 @@ class MarkerBridge:
             if joint >= n:
                 self.counters["bad_joint_index"] += 1
                 continue
-            p = np.array([x, flip * y, z], dtype=np.float64)
+            p = np.array([flip * x, flip * y, z], dtype=np.float64)
             if not np.all(np.isfinite(p)):
                 self.counters["nonfinite"] += 1
                 continue

@@ -135,7 +135,7 @@ class MediaPipeSource:
             for k, names in _MP_JOINTS.items():
                 lm = landmarks[k]
                 v = float(getattr(lm, "visibility", 1.0) or 0.0)
-                p = np.array([lm.x, -lm.y, self._distance + lm.z], np.float32)  # y down → y up
+                p = np.array([-lm.x, -lm.y, self._distance + lm.z], np.float32)  # image x right, y down → Kinect space
                 for name in names:
                     i = JOINT_INDEX[name]
                     pos[i], conf[i] = p, v

@@ -1,4 +1,4 @@
-"""One tracked body in the camera frame (x right, y up, z away from the camera, metres)."""
+"""One tracked body in Kinect camera space: right-handed, x to the sensor's left, y up, z away from it (metres)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

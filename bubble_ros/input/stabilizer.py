@@ -64,17 +64,18 @@ def rotation_from_quaternion(x: float, y: float, z: float, w: float) -> np.ndarr
 class StabilizerConfig:
     """All stabiliser parameters, validated on construction (InputError names the field and its range).
 
-    World = scale · R · camera + translation. The default camera sits 1.05 m up, 2.5 m in front of the
-    world origin, looking along world +z, so a visitor 2.5 m from it stands at the origin.
+    World = scale · R · camera + translation; world is REP-103 (x forward, y left, z up), the simulator's
+    frame. The default camera sits 1.05 m up at x = -2.5 m looking along world +x (rpy = 90°, 0, 90° maps
+    camera x/y/z to world y/z/x), so a visitor 2.5 m from it stands at the world origin.
     """
 
-    camera_translation_m: tuple[float, float, float] = (0.0, 1.05, -2.5)
+    camera_translation_m: tuple[float, float, float] = (-2.5, 0.0, 1.05)
     camera_rotation: RotationInput = RotationInput.RPY
-    camera_rpy_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    camera_rpy_rad: tuple[float, float, float] = (1.5707963267948966, 0.0, 1.5707963267948966)
     camera_quaternion_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     scale: float = 1.0
-    volume_min_m: tuple[float, float, float] = (-2.5, 0.0, -2.0)
-    volume_max_m: tuple[float, float, float] = (2.5, 3.0, 2.0)
+    volume_min_m: tuple[float, float, float] = (-2.0, -2.5, 0.0)
+    volume_max_m: tuple[float, float, float] = (2.0, 2.5, 3.0)
     max_speed_mps: float = 8.0
     max_accel_mps2: float = 150.0
     max_gap_s: float = 0.5
@@ -87,8 +88,8 @@ class StabilizerConfig:
     holt: HoltParams = field(default_factory=HoltParams)
     left_joint: str = "wrist_left"
     right_joint: str = "wrist_right"
-    rest_left_m: tuple[float, float, float] = (-0.3, 1.3, -0.35)
-    rest_right_m: tuple[float, float, float] = (0.3, 1.3, -0.35)
+    rest_left_m: tuple[float, float, float] = (-0.35, -0.3, 1.3)
+    rest_right_m: tuple[float, float, float] = (-0.35, 0.3, 1.3)
 
     def __post_init__(self) -> None:
         _vec3("camera_translation_m", self.camera_translation_m)

@@ -1,0 +1,263 @@
+"""Physically based surface tension: f = -2 gamma grad(Area), the film's two surfaces.
+
+Per vertex i, gathered over its triangles (vt_ptr/vt_tri): grad_i A_t = 1/2 n_t x (x_c - x_b) for
+the triangle (i, b, c) in its cyclic order; summed over the one-ring this is the cotangent formula
+1/2 Σ_j (cot a_ij + cot b_ij)(x_i - x_j).
+
+Two forms (AreaForm): EXACT evaluates -2γ∇A every substep. FROZEN_COTANGENT (default) takes the
+cotangent weights k_ij = γ(cot a + cot b)⁺ from the configuration every `refresh_s` seconds (checked when
+the frame's bound or Jacobian is asked for) and applies
+zero-rest springs f_i = Σ_j k_ij (x_j - x_i) in between: equal to -2γ∇A at each refresh (Delaunay
+one-rings), linear and with positive in-plane stiffness inside a frame, so triangles cannot collapse
+within a frame and the Gershgorin bound of a frame is exact for that frame.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from enum import Enum
+from typing import Any, Mapping
+
+import numpy as np
+from numba import njit, prange
+
+from bubble_ros.core.errors import FilmError
+from bubble_ros.core.integrate import SpringJacobian
+from bubble_ros.core.model import Control, Model, State
+
+MIN_SINE = 1.0e-6   # floor of sin(angle) in the cotangent bound, so a degenerate triangle stays finite
+
+
+class AreaForm(Enum):
+    """How the area gradient is evaluated between refreshes."""
+
+    EXACT = "exact"
+    FROZEN_COTANGENT = "frozen_cotangent"
+
+
+@dataclass(frozen=True)
+class Params:
+    """Area-tension parameters."""
+
+    gamma: float = 0.03                          # [0.02, 0.08] N/m per surface; film tension 2 gamma
+    form: AreaForm = AreaForm.FROZEN_COTANGENT
+    refresh_s: float = 0.1                       # [1e-6, 1] s between cotangent-weight refreshes
+
+    def __post_init__(self) -> None:
+        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0)):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not np.isfinite(value) or not low <= value <= high:
+                raise FilmError(f"area_tension.{name} = {value!r} outside [{low:g}, {high:g}]")
+        if not isinstance(self.form, AreaForm):
+            raise FilmError(f"area_tension.form = {self.form!r}; allowed: {[f.value for f in AreaForm]}")
+
+
+def parse_params(params: Mapping[str, Any]) -> Params:
+    """Params from a scene mapping; unknown keys or non-numbers raise FilmError."""
+    known = {f.name for f in fields(Params)}
+    unknown = set(params) - known
+    if unknown:
+        raise FilmError(f"area_tension: unknown parameter(s) {sorted(unknown)}; known: {sorted(known)}")
+    values: dict[str, Any] = {}
+    for key, value in params.items():
+        if key == "form":
+            try:
+                values[key] = value if isinstance(value, AreaForm) else AreaForm(value)
+            except ValueError:
+                raise FilmError(f"area_tension.form = {value!r}; allowed: {[f.value for f in AreaForm]}") from None
+            continue
+        try:
+            values[key] = float(value)
+        except (TypeError, ValueError):
+            raise FilmError(f"area_tension.{key} = {value!r} is not a number") from None
+    return Params(**values)
+
+
+@njit(cache=True, inline="always")
+def _others(tri, t, i):  # pragma: no cover - numba
+    """The two other corners (b, c) of triangle t in cyclic order after vertex i."""
+    a0 = tri[t, 0]
+    a1 = tri[t, 1]
+    a2 = tri[t, 2]
+    if a0 == i:
+        return a1, a2
+    if a1 == i:
+        return a2, a0
+    return a0, a1
+
+
+@njit(cache=True, parallel=True)
+def area_tension_forces(x, triangles, vt_ptr, vt_tri, gamma, f):  # pragma: no cover - numba
+    """f_i += -2 gamma grad_i(Area) = -gamma Σ_t n_t x (x_c - x_b), gathered per vertex."""
+    n = x.shape[0]
+    for i in prange(n):
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        for q in range(vt_ptr[i], vt_ptr[i + 1]):
+            b, c = _others(triangles, vt_tri[q], i)
+            e1x = x[b, 0] - x[i, 0]
+            e1y = x[b, 1] - x[i, 1]
+            e1z = x[b, 2] - x[i, 2]
+            e2x = x[c, 0] - x[i, 0]
+            e2y = x[c, 1] - x[i, 1]
+            e2z = x[c, 2] - x[i, 2]
+            nx = e1y * e2z - e1z * e2y
+            ny = e1z * e2x - e1x * e2z
+            nz = e1x * e2y - e1y * e2x
+            norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if norm <= 0.0:
+                continue
+            nx /= norm
+            ny /= norm
+            nz /= norm
+            ex = x[c, 0] - x[b, 0]
+            ey = x[c, 1] - x[b, 1]
+            ez = x[c, 2] - x[b, 2]
+            fx -= gamma * (ny * ez - nz * ey)
+            fy -= gamma * (nz * ex - nx * ez)
+            fz -= gamma * (nx * ey - ny * ex)
+        f[i, 0] += fx
+        f[i, 1] += fy
+        f[i, 2] += fz
+
+
+@njit(cache=True, inline="always")
+def _cot(px, py, pz, qx, qy, qz):  # pragma: no cover - numba
+    """cot of the angle between p and q, sine floored at MIN_SINE."""
+    dot = px * qx + py * qy + pz * qz
+    cx = py * qz - pz * qy
+    cy = pz * qx - px * qz
+    cz = px * qy - py * qx
+    cross = np.sqrt(cx * cx + cy * cy + cz * cz)
+    scale = np.sqrt(px * px + py * py + pz * pz) * np.sqrt(qx * qx + qy * qy + qz * qz)
+    return dot / max(cross, MIN_SINE * scale, 1e-300)
+
+
+@njit(cache=True, parallel=True)
+def area_omega_sq(x, triangles, vt_ptr, vt_tri, gamma, inv_mass):  # pragma: no cover - numba
+    """Gershgorin bound of ω² for -2γ∇A: max_i 2γ inv_m_i Σ_t (|cot b| + |cot c| + 1)."""
+    n = x.shape[0]
+    row = np.zeros(n)
+    for i in prange(n):
+        s = 0.0
+        for q in range(vt_ptr[i], vt_ptr[i + 1]):
+            b, c = _others(triangles, vt_tri[q], i)
+            cot_b = _cot(x[i, 0] - x[b, 0], x[i, 1] - x[b, 1], x[i, 2] - x[b, 2],
+                         x[c, 0] - x[b, 0], x[c, 1] - x[b, 1], x[c, 2] - x[b, 2])
+            cot_c = _cot(x[i, 0] - x[c, 0], x[i, 1] - x[c, 1], x[i, 2] - x[c, 2],
+                         x[b, 0] - x[c, 0], x[b, 1] - x[c, 1], x[b, 2] - x[c, 2])
+            s += abs(cot_b) + abs(cot_c) + 1.0
+        row[i] = 2.0 * gamma * inv_mass[i] * s
+    return row.max() if n > 0 else 0.0
+
+
+@njit(cache=True, parallel=True)
+def cotangent_ring_stiffness(x, triangles, vt_ptr, vt_tri, ring_ptr, ring_nbr, gamma):  # pragma: no cover
+    """Per CSR entry k_ij = max(γ (cot a_ij + cot b_ij), 0): zero-rest springs with -2γ∇A's Laplacian."""
+    k = np.zeros(ring_nbr.shape[0])
+    for i in prange(ring_ptr.shape[0] - 1):
+        for q in range(vt_ptr[i], vt_ptr[i + 1]):
+            b, c = _others(triangles, vt_tri[q], i)
+            cot_c = _cot(x[i, 0] - x[c, 0], x[i, 1] - x[c, 1], x[i, 2] - x[c, 2],
+                         x[b, 0] - x[c, 0], x[b, 1] - x[c, 1], x[b, 2] - x[c, 2])
+            cot_b = _cot(x[i, 0] - x[b, 0], x[i, 1] - x[b, 1], x[i, 2] - x[b, 2],
+                         x[c, 0] - x[b, 0], x[c, 1] - x[b, 1], x[c, 2] - x[b, 2])
+            for p in range(ring_ptr[i], ring_ptr[i + 1]):
+                if ring_nbr[p] == b:
+                    k[p] += gamma * cot_c
+                elif ring_nbr[p] == c:
+                    k[p] += gamma * cot_b
+        for p in range(ring_ptr[i], ring_ptr[i + 1]):
+            k[p] = max(k[p], 0.0)
+    return k
+
+
+@njit(cache=True, parallel=True)
+def zero_rest_spring_forces(x, ring_ptr, ring_nbr, ring_k, f):  # pragma: no cover - numba
+    """f_i += Σ_j k_ij (x_j - x_i), gathered per vertex."""
+    for i in prange(x.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        for p in range(ring_ptr[i], ring_ptr[i + 1]):
+            j = ring_nbr[p]
+            fx += ring_k[p] * (x[j, 0] - x[i, 0])
+            fy += ring_k[p] * (x[j, 1] - x[i, 1])
+            fz += ring_k[p] * (x[j, 2] - x[i, 2])
+        f[i, 0] += fx
+        f[i, 1] += fy
+        f[i, 2] += fz
+
+
+@njit(cache=True, parallel=True)
+def zero_rest_omega_sq(ring_ptr, ring_k, inv_mass):  # pragma: no cover - numba
+    """Gershgorin bound max_i 2 inv_m_i Σ_j k_ij of zero-rest springs (stiffness blocks k I)."""
+    n = inv_mass.shape[0]
+    row = np.zeros(n)
+    for i in prange(n):
+        s = 0.0
+        for p in range(ring_ptr[i], ring_ptr[i + 1]):
+            s += abs(ring_k[p])
+        row[i] = 2.0 * inv_mass[i] * s
+    return row.max() if n > 0 else 0.0
+
+
+class AreaTension:
+    """-2γ∇Area surface tension, with its Gershgorin stability bound and an implicit Jacobian."""
+
+    name = "area_tension"
+
+    def __init__(self, params: Params, model: Model) -> None:
+        self.params = params
+        self.rebuild(model)
+
+    def rebuild(self, model: Model) -> None:
+        """Zero rest lengths for the implicit Jacobian; weights are refreshed on next use."""
+        self.zero_rest = np.zeros(model.ring_nbr.shape[0])
+        self.ring_k = np.zeros(model.ring_nbr.shape[0])
+        self.next_refresh = -math.inf
+
+    def weights(self, model: Model, state: State, refresh: bool = True) -> np.ndarray:
+        """Cotangent spring weights, refreshed every refresh_s of state.time (only when `refresh`, i.e.
+        from omega_sq_bound / jacobian, so a frame's bound always sees the weights its substeps use)."""
+        due = state.time >= self.next_refresh - 1e-9 * self.params.refresh_s
+        if self.next_refresh == -math.inf or (refresh and due):
+            self.ring_k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
+                                                   model.ring_ptr, model.ring_nbr, self.params.gamma)
+            self.next_refresh = state.time + self.params.refresh_s
+        return self.ring_k
+
+    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+        """Add -2γ∇Area (exact, or frozen cotangent springs) into `forces`."""
+        if self.params.form is AreaForm.EXACT:
+            area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma, forces)
+        else:
+            zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False),
+                                    forces)
+
+    def omega_sq_bound(self, model: Model, state: State) -> float:
+        """Gershgorin bound of ω²: of the frozen springs, or of the cotangent + in-plane area Hessian."""
+        if self.params.form is AreaForm.EXACT:
+            return float(area_omega_sq(state.x, model.triangles, model.vt_ptr, model.vt_tri,
+                                       self.params.gamma, model.inv_mass))
+        return float(zero_rest_omega_sq(model.ring_ptr, self.weights(model, state), model.inv_mass))
+
+    def damping_rate(self, model: Model, state: State) -> float:
+        """Area tension adds no damping."""
+        return 0.0
+
+    def jacobian(self, model: Model, state: State) -> SpringJacobian:
+        """Zero-rest springs with cotangent stiffness (exact for the frozen form)."""
+        if self.params.form is AreaForm.EXACT:
+            k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
+                                         model.ring_ptr, model.ring_nbr, self.params.gamma)
+        else:
+            k = self.weights(model, state)
+        return SpringJacobian(self.zero_rest, k, 0.0)
+
+
+def build(params: Mapping[str, Any], model: Model) -> AreaTension:
+    """Build the effect from scene parameters."""
+    return AreaTension(parse_params(params), model)
+

@@ -1,0 +1,393 @@
+"""Time integration: semi-implicit Euler (paper Eq. 12-13) with substeps from the stability bound,
+and implicit Euler (one Newton step, Baraff & Witkin 1998) solved by matrix-free Jacobi-PCG.
+
+Kinematic particles (inv_mass 0) are not moved by either integrator (x and v untouched); the wire
+driver places them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, Sequence
+
+import numpy as np
+from numba import njit, prange
+
+from bubble_ros.core.errors import FilmError
+from bubble_ros.core.model import Control, Model, State
+
+DEFAULT_MAX_SUBSTEPS = 4096
+DOT_BLOCK = 256   # rows per partial sum: reductions do not depend on the thread count
+
+
+class Integrator(Enum):
+    """Which time integrator a scene uses."""
+
+    SEMI_IMPLICIT = "semi_implicit"
+    IMPLICIT = "implicit"
+
+
+@njit(cache=True, parallel=True)
+def symplectic_euler(x, v, f, inv_mass, h):  # pragma: no cover - numba
+    """v += h f / m; x += h v (Eq. 12-13), in place; particles with inv_mass 0 are left untouched."""
+    for i in prange(x.shape[0]):
+        w = inv_mass[i]
+        if w == 0.0:
+            continue
+        for c in range(3):
+            v[i, c] += h * w * f[i, c]
+            x[i, c] += h * v[i, c]
+
+
+@dataclass(frozen=True)
+class SubstepPlan:
+    """Substeps for one frame: n used, n the bound asks for, and whether n was clamped to the maximum."""
+
+    n: int
+    required: int
+    clamped: bool
+    h: float
+
+
+def max_stable_step(omega_sq: float, damping: float, safety: float = 0.8) -> float:
+    """Largest h with h²ω² + 2hc = 4 s² (the positive root, written to stay exact as ω → 0)."""
+    s2 = 4.0 * safety * safety
+    denominator = damping + math.sqrt(damping * damping + s2 * omega_sq)
+    return math.inf if denominator <= 0.0 else s2 / denominator
+
+
+def substep_plan(frame_dt: float, omega_sq: float, damping: float, safety: float = 0.8,
+                 max_substeps: int = DEFAULT_MAX_SUBSTEPS) -> SubstepPlan:
+    """Smallest n with h = frame_dt/n satisfying h²ω² + 2hc < 4 safety², clamped (and flagged) at max."""
+    for name, value in (("frame_dt", frame_dt), ("omega_sq", omega_sq), ("damping", damping)):
+        if not math.isfinite(value) or value < 0.0:
+            raise FilmError(f"{name} = {value!r} must be finite and >= 0")
+    if frame_dt <= 0.0:
+        raise FilmError(f"frame_dt = {frame_dt!r} must be > 0")
+    if not 0.0 < safety <= 1.0:
+        raise FilmError(f"safety = {safety!r} outside (0, 1]")
+    if max_substeps < 1:
+        raise FilmError(f"max_substeps = {max_substeps!r} must be >= 1")
+    h_max = max_stable_step(omega_sq, damping, safety)
+    ratio = frame_dt / h_max
+    required = 1 if ratio < 1.0 else (int(ratio) + 1 if ratio < 1e15 else 10**15)
+    n = min(required, max_substeps)
+    return SubstepPlan(n=n, required=required, clamped=required > max_substeps, h=frame_dt / n)
+
+
+def substeps_for(frame_dt: float, omega_sq: float, damping: float, safety: float = 0.8,
+                 max_substeps: int = DEFAULT_MAX_SUBSTEPS) -> int:
+    """Substep count for a frame; raises FilmError when the bound needs more than max_substeps."""
+    plan = substep_plan(frame_dt, omega_sq, damping, safety, max_substeps)
+    if plan.clamped:
+        raise FilmError(f"stability bound needs {plan.required} substeps (omega_sq={omega_sq:.3g}, "
+                        f"damping={damping:.3g}) > max_substeps={max_substeps}; use Integrator.IMPLICIT")
+    return plan.n
+
+
+# ---------------------------------------------------------------- implicit Euler (matrix-free PCG)
+
+@njit(cache=True, parallel=True)
+def _add_spring_stiffness(x, ring_ptr, ring_nbr, ring_rest, ring_k, u, axial, geometric):  # pragma: no cover
+    """Per CSR entry add one spring set's stiffness S = (k - g) uu^T + g I, g = k (l - l0)⁺ / l."""
+    for i in prange(x.shape[0]):
+        for p in range(ring_ptr[i], ring_ptr[i + 1]):
+            j = ring_nbr[p]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if length <= 0.0:
+                u[p, 0] = 0.0
+                u[p, 1] = 0.0
+                u[p, 2] = 0.0
+                continue
+            u[p, 0] = dx / length
+            u[p, 1] = dy / length
+            u[p, 2] = dz / length
+            k = ring_k[p]
+            g = max(k * (length - ring_rest[p]), 0.0) / length
+            axial[p] += k - g
+            geometric[p] += g
+
+
+@njit(cache=True, parallel=True)
+def _system_blocks(axial, geometric, kd, h, a, b):  # pragma: no cover - numba
+    """System block B = a uu^T + b I per entry: a = h kd + h² axial, b = h² geometric."""
+    for p in prange(a.shape[0]):
+        a[p] = h * kd + h * h * axial[p]
+        b[p] = h * h * geometric[p]
+
+
+@njit(cache=True, parallel=True)
+def _apply_system(d, mass, inv_mass, ring_ptr, ring_nbr, u, a, b, out):  # pragma: no cover
+    """out = A d, A = M + Σ B_ij (d_i - d_j) on free particles; kinematic rows are identity, d_j = 0."""
+    for i in prange(d.shape[0]):
+        if inv_mass[i] == 0.0:
+            for c in range(3):
+                out[i, c] = d[i, c]
+            continue
+        ox = mass[i] * d[i, 0]
+        oy = mass[i] * d[i, 1]
+        oz = mass[i] * d[i, 2]
+        for p in range(ring_ptr[i], ring_ptr[i + 1]):
+            j = ring_nbr[p]
+            free = 1.0 if inv_mass[j] != 0.0 else 0.0
+            rx = d[i, 0] - free * d[j, 0]
+            ry = d[i, 1] - free * d[j, 1]
+            rz = d[i, 2] - free * d[j, 2]
+            dot = u[p, 0] * rx + u[p, 1] * ry + u[p, 2] * rz
+            ox += a[p] * dot * u[p, 0] + b[p] * rx
+            oy += a[p] * dot * u[p, 1] + b[p] * ry
+            oz += a[p] * dot * u[p, 2] + b[p] * rz
+        out[i, 0] = ox
+        out[i, 1] = oy
+        out[i, 2] = oz
+
+
+@njit(cache=True, parallel=True)
+def _rhs_and_diagonal(v, f, mass, inv_mass, ring_ptr, ring_nbr, u, axial, geometric, a, b, h,
+                      rhs, diag):  # pragma: no cover
+    """rhs = h (f + h K v) with K the stiffness part of the blocks; diag = Jacobi diagonal of A."""
+    for i in prange(v.shape[0]):
+        if inv_mass[i] == 0.0:
+            for c in range(3):
+                rhs[i, c] = 0.0
+                diag[i, c] = 1.0
+            continue
+        kx = 0.0
+        ky = 0.0
+        kz = 0.0
+        dx = mass[i]
+        dy = mass[i]
+        dz = mass[i]
+        for p in range(ring_ptr[i], ring_ptr[i + 1]):
+            j = ring_nbr[p]
+            g = geometric[p]
+            ax = axial[p]
+            free = 1.0 if inv_mass[j] != 0.0 else 0.0      # kinematic neighbours do not move this step
+            rx = free * v[j, 0] - v[i, 0]
+            ry = free * v[j, 1] - v[i, 1]
+            rz = free * v[j, 2] - v[i, 2]
+            dot = u[p, 0] * rx + u[p, 1] * ry + u[p, 2] * rz
+            kx += ax * dot * u[p, 0] + g * rx
+            ky += ax * dot * u[p, 1] + g * ry
+            kz += ax * dot * u[p, 2] + g * rz
+            dx += a[p] * u[p, 0] * u[p, 0] + b[p]
+            dy += a[p] * u[p, 1] * u[p, 1] + b[p]
+            dz += a[p] * u[p, 2] * u[p, 2] + b[p]
+        rhs[i, 0] = h * (f[i, 0] + h * kx)
+        rhs[i, 1] = h * (f[i, 1] + h * ky)
+        rhs[i, 2] = h * (f[i, 2] + h * kz)
+        diag[i, 0] = dx
+        diag[i, 1] = dy
+        diag[i, 2] = dz
+
+
+@njit(cache=True, parallel=True)
+def _dot(p, q):  # pragma: no cover - numba
+    """Σ p·q over (N,3) arrays in fixed row blocks, so the result is independent of the thread count."""
+    n = p.shape[0]
+    blocks = (n + DOT_BLOCK - 1) // DOT_BLOCK
+    partial = np.zeros(blocks)
+    for k in prange(blocks):
+        s = 0.0
+        for i in range(k * DOT_BLOCK, min(n, (k + 1) * DOT_BLOCK)):
+            s += p[i, 0] * q[i, 0] + p[i, 1] * q[i, 1] + p[i, 2] * q[i, 2]
+        partial[k] = s
+    total = 0.0
+    for k in range(blocks):
+        total += partial[k]
+    return total
+
+
+@njit(cache=True, parallel=True)
+def _axpy(y, alpha, x):  # pragma: no cover - numba
+    """y += alpha x."""
+    for i in prange(y.shape[0]):
+        for c in range(3):
+            y[i, c] += alpha * x[i, c]
+
+
+@njit(cache=True, parallel=True)
+def _precondition(r, diag, z):  # pragma: no cover - numba
+    """z = r / diag."""
+    for i in prange(r.shape[0]):
+        for c in range(3):
+            z[i, c] = r[i, c] / diag[i, c]
+
+
+@njit(cache=True, parallel=True)
+def _update_direction(p, z, beta):  # pragma: no cover - numba
+    """p = z + beta p."""
+    for i in prange(p.shape[0]):
+        for c in range(3):
+            p[i, c] = z[i, c] + beta * p[i, c]
+
+
+@njit(cache=True, parallel=True)
+def _finish_step(x, v, dv, inv_mass, h):  # pragma: no cover - numba
+    """v += dv; x += h v on free particles."""
+    for i in prange(x.shape[0]):
+        if inv_mass[i] == 0.0:
+            continue
+        for c in range(3):
+            v[i, c] += dv[i, c]
+            x[i, c] += h * v[i, c]
+
+
+@njit(cache=True)
+def _solve_implicit(x, v, f, mass, inv_mass, ring_ptr, ring_nbr, u, axial, geometric, kd, h,
+                    max_iterations, tolerance):  # pragma: no cover - numba
+    """Jacobi-PCG on (M - h C - h² K) Δv = h (f + h K v), then v += Δv, x += h v."""
+    n = x.shape[0]
+    nnz = ring_nbr.shape[0]
+    a = np.empty(nnz)
+    b = np.empty(nnz)
+    rhs = np.empty((n, 3))
+    diag = np.empty((n, 3))
+    _system_blocks(axial, geometric, kd, h, a, b)
+    _rhs_and_diagonal(v, f, mass, inv_mass, ring_ptr, ring_nbr, u, axial, geometric, a, b, h, rhs, diag)
+    dv = np.zeros((n, 3))
+    r = rhs.copy()
+    z = np.empty((n, 3))
+    _precondition(r, diag, z)
+    p = z.copy()
+    ap = np.empty((n, 3))
+    rz = _dot(r, z)
+    norm = _dot(rhs, rhs)
+    target = tolerance * tolerance * norm
+    iterations = 0
+    rr = norm
+    while iterations < max_iterations and rr > target and rr > 0.0:
+        _apply_system(p, mass, inv_mass, ring_ptr, ring_nbr, u, a, b, ap)
+        pap = _dot(p, ap)
+        if not pap > 0.0:
+            break
+        alpha = rz / pap
+        _axpy(dv, alpha, p)
+        _axpy(r, -alpha, ap)
+        iterations += 1
+        rr = _dot(r, r)
+        _precondition(r, diag, z)
+        rz_new = _dot(r, z)
+        _update_direction(p, z, rz_new / rz)
+        rz = rz_new
+    _finish_step(x, v, dv, inv_mass, h)
+    return iterations, np.sqrt(rr / norm) if norm > 0.0 else 0.0
+
+
+@dataclass
+class SpringJacobian:
+    """What implicit Euler needs of a spring-like effect: per CSR entry rest length and stiffness, kd."""
+
+    ring_rest: np.ndarray
+    ring_k: np.ndarray
+    kd: float
+
+
+@dataclass(frozen=True)
+class ImplicitReport:
+    """How the CG solve of one implicit step went."""
+
+    iterations: int
+    relative_residual: float
+
+
+def implicit_euler_multi(x: np.ndarray, v: np.ndarray, f: np.ndarray, mass: np.ndarray, inv_mass: np.ndarray,
+                         ring_ptr: np.ndarray, ring_nbr: np.ndarray, jacobians: list[SpringJacobian], h: float,
+                         max_iterations: int = 100, tolerance: float = 1e-5) -> ImplicitReport:
+    """One implicit Euler step whose K and C sum several spring sets on the same CSR one-ring."""
+    if not (math.isfinite(h) and h > 0.0):
+        raise FilmError(f"h = {h!r} must be finite and > 0")
+    if max_iterations < 1:
+        raise FilmError(f"max_iterations = {max_iterations!r} must be >= 1")
+    nnz = ring_nbr.shape[0]
+    u = np.zeros((nnz, 3))
+    axial = np.zeros(nnz)
+    geometric = np.zeros(nnz)
+    kd = 0.0
+    for jac in jacobians:
+        if not (math.isfinite(jac.kd) and jac.kd >= 0.0):
+            raise FilmError(f"jacobian kd = {jac.kd!r} must be finite and >= 0")
+        _add_spring_stiffness(x, ring_ptr, ring_nbr, jac.ring_rest, jac.ring_k, u, axial, geometric)
+        kd += jac.kd
+    iterations, residual = _solve_implicit(x, v, f, mass, inv_mass, ring_ptr, ring_nbr, u, axial, geometric,
+                                           kd, float(h), int(max_iterations), float(tolerance))
+    return ImplicitReport(int(iterations), float(residual))
+
+
+def implicit_euler(x: np.ndarray, v: np.ndarray, f: np.ndarray, mass: np.ndarray, inv_mass: np.ndarray,
+                   ring_ptr: np.ndarray, ring_nbr: np.ndarray, ring_rest: np.ndarray, ring_k: np.ndarray,
+                   kd: float, h: float, max_iterations: int = 100, tolerance: float = 1e-5) -> ImplicitReport:
+    """One Newton step of implicit Euler in place: (M - h C - h² K) Δv = h (f + h K v), x += h v.
+
+    f is the total force at (x, v); K, C are the spring Jacobian (stiffness ring_k, rest ring_rest,
+    geometric stiffness of stretched springs only, so the system is SPD) and the spring damping kd.
+    """
+    return implicit_euler_multi(x, v, f, mass, inv_mass, ring_ptr, ring_nbr,
+                                [SpringJacobian(ring_rest, ring_k, float(kd))], h, max_iterations, tolerance)
+
+
+# ---------------------------------------------------------------- one frame
+
+
+@dataclass(frozen=True)
+class FrameReport:
+    """What one frame took: substeps, whether the bound was clamped, the largest bound seen, CG work."""
+
+    substeps: int
+    clamped: bool
+    omega_sq: float
+    damping: float
+    cg_iterations: int
+
+
+def _bounds(effects: Sequence[Any], model: Model, state: State) -> tuple[float, float]:
+    omega_sq = float(sum(e.omega_sq_bound(model, state) for e in effects))
+    damping = float(sum(e.damping_rate(model, state) for e in effects))
+    return omega_sq, damping
+
+
+def advance_frame(model: Model, state: State, control: Control, effects: Sequence[Any], frame_dt: float,
+                  integrator: Integrator = Integrator.SEMI_IMPLICIT, safety: float = 0.8,
+                  max_substeps: int = DEFAULT_MAX_SUBSTEPS, recheck_every: int = 8,
+                  forces: np.ndarray | None = None) -> FrameReport:
+    """Advance one frame. Semi-implicit: substeps from the bound, re-planned every `recheck_every`
+    substeps (stiffness can grow inside a frame); implicit: one Newton step over the whole frame."""
+    f = np.zeros_like(state.x) if forces is None else forces
+    if integrator is Integrator.IMPLICIT:
+        f[:] = 0.0
+        for e in effects:
+            e.apply(model, state, control, f, frame_dt)
+        jacobians = [e.jacobian(model, state) for e in effects if hasattr(e, "jacobian")]
+        report = implicit_euler_multi(state.x, state.v, f, model.mass, model.inv_mass, model.ring_ptr,
+                                      model.ring_nbr, jacobians, frame_dt)
+        state.time += frame_dt
+        return FrameReport(1, False, 0.0, 0.0, report.iterations)
+    if recheck_every < 1:
+        raise FilmError(f"recheck_every = {recheck_every!r} must be >= 1")
+    remaining = frame_dt
+    used = 0
+    clamped = False
+    worst_omega_sq = 0.0
+    worst_damping = 0.0
+    while remaining > 0.0:
+        omega_sq, damping = _bounds(effects, model, state)
+        worst_omega_sq = max(worst_omega_sq, omega_sq)
+        worst_damping = max(worst_damping, damping)
+        plan = substep_plan(remaining, omega_sq, damping, safety, max(max_substeps - used, 1))
+        clamped = clamped or plan.clamped
+        batch = plan.n if plan.clamped else min(plan.n, recheck_every)
+        for _ in range(batch):
+            f[:] = 0.0
+            for e in effects:
+                e.apply(model, state, control, f, plan.h)
+            symplectic_euler(state.x, state.v, f, model.inv_mass, plan.h)
+        used += batch
+        remaining = 0.0 if batch == plan.n else remaining - batch * plan.h
+        if remaining <= 1e-9 * frame_dt:
+            remaining = 0.0
+    state.time += frame_dt
+    return FrameReport(used, clamped, worst_omega_sq, worst_damping, 0)

@@ -1,0 +1,7 @@
+# simulator: the soap film, stepped by the stamps of the wand messages.
+simulator:
+  ros__parameters:
+    scene: default               # a name under config/scenes/ or a path to a scene YAML
+    frame_id: world
+    max_catchup_frames: 25
+    diagnostics_every: 10

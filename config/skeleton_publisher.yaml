@@ -1,0 +1,18 @@
+# skeleton_publisher: where the tracked bodies come from.
+skeleton_publisher:
+  ros__parameters:
+    source: synthetic            # synthetic | bag | markers | nite2 | mediapipe
+    gesture: straight            # straight | one_hand_circle | both_circle | twisted_redirections | up_down | lift_from_bottom | single_wand_lift
+    seed: 1
+    rate_hz: 30.0
+    duration_s: 0.0              # 0 = the gesture's own length
+    loop: false                  # true: run all day
+    second_visitor: false
+    speed: 1.0
+    exit_when_done: true
+    bag_path: ""
+    bag_topic: /bubble/skeleton
+    markers_topic: /body_tracking_data
+    model_path: ""
+    device: ""
+    frame_id: camera
