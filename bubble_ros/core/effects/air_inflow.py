@@ -1,0 +1,144 @@
+"""Air inflow from the two wands (paper Eq. 5–6) and its direct force on the film (second term of Eq. 9).
+
+air_i = −V_wm · max(cos θ, 0) · (v_L/(d_L + 1) + v_R/(d_R + 1)),  V_wm = H_wire · Area_wm,
+θ the angle between the wand velocities (cos θ := 1 when one wand is still, so a single moving wand
+blows; an untracked wand has zero velocity), distances in metres. The force is
+f_i = gain · A_i · proj_n_i(air_i) (AREA weighting, so the push is resolution independent) or, as the
+paper, gain · proj_n_i(air_i) per particle (PARTICLE). It acts on free particles of attached films only.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from bubble_ros.core.effects.film_kernels import (check_range, frame_area_vectors, normal_projection_force, parse_enum,
+                                                  reject_unknown)
+from bubble_ros.core.errors import FilmError
+from bubble_ros.core.model import Control, FilmState, Model, State
+
+
+class ForceWeighting(Enum):
+    AREA = "area"            # f = gain · A_i · proj_n air   (gain in Pa per unit air)
+    PARTICLE = "particle"    # f = gain · proj_n air         (gain in N per unit air, paper)
+
+
+class InflowTarget(Enum):
+    ALL = "all"              # every free particle, as Eq. 5 is written per particle
+    END_PARTICLES = "end_particles"   # only free particles next to the wire (the paper's "end particles")
+
+
+@dataclass(frozen=True)
+class Params:
+    """H_wire (m), Area_wm (m²), force gain, weighting and target of the direct inflow force."""
+
+    h_wire: float = 0.5
+    area_wm: float = 0.5
+    gain: float = 0.1
+    weighting: ForceWeighting = ForceWeighting.AREA
+    target: InflowTarget = InflowTarget.ALL
+
+    def __post_init__(self) -> None:
+        check_range("air_inflow.h_wire", self.h_wire, 0.01, 5.0)
+        check_range("air_inflow.area_wm", self.area_wm, 1e-3, 20.0)
+        check_range("air_inflow.gain", self.gain, 0.0, 1e4)
+        if not isinstance(self.weighting, ForceWeighting) or not isinstance(self.target, InflowTarget):
+            raise FilmError("air_inflow.weighting/target must be ForceWeighting/InflowTarget members")
+
+    @property
+    def v_wm(self) -> float:
+        """Eq. 6: the air volume the wands move, m³."""
+        return self.h_wire * self.area_wm
+
+
+def wand_gate(control: Control) -> tuple[np.ndarray, np.ndarray, float]:
+    """Wand velocities (zero when untracked) and max(cos θ, 0) between them (1 if one is still)."""
+    vl = np.asarray(control.left_velocity, dtype=np.float64) if control.left_tracked else np.zeros(3)
+    vr = np.asarray(control.right_velocity, dtype=np.float64) if control.right_tracked else np.zeros(3)
+    nl, nr = float(np.linalg.norm(vl)), float(np.linalg.norm(vr))
+    if nl < 1e-9 or nr < 1e-9:
+        cos_theta = 1.0
+    else:
+        cos_theta = float(np.dot(vl, vr)) / (nl * nr)
+    return vl, vr, max(cos_theta, 0.0)
+
+
+@njit(cache=True)
+def inflow_air(x, indices, left, right, vl, vr, scale, out):
+    """out_k = scale · (v_L/(|x_i − L| + 1) + v_R/(|x_i − R| + 1)) for i = indices[k] (Eq. 5 with scale = −V_wm·max(cos θ,0))."""
+    for k in range(indices.shape[0]):
+        i = indices[k]
+        dl = math.sqrt((x[i, 0] - left[0]) ** 2 + (x[i, 1] - left[1]) ** 2 + (x[i, 2] - left[2]) ** 2)
+        dr = math.sqrt((x[i, 0] - right[0]) ** 2 + (x[i, 1] - right[1]) ** 2 + (x[i, 2] - right[2]) ** 2)
+        wl = scale / (dl + 1.0)
+        wr = scale / (dr + 1.0)
+        for d in range(3):
+            out[k, d] = wl * vl[d] + wr * vr[d]
+
+
+def end_particles(model: Model) -> np.ndarray:
+    """Free particles in the one-ring of the wire-attached boundary particles."""
+    mask = np.zeros(model.n_particles, dtype=bool)
+    for b in model.boundary:
+        mask[model.ring_nbr[model.ring_ptr[b]:model.ring_ptr[b + 1]]] = True
+    return mask & (model.inv_mass > 0.0)
+
+
+class AirInflowEffect:
+    """Direct push of the wand-driven air on the film's normals (Eq. 5, 6, 9 second term)."""
+
+    name = "air_inflow"
+
+    def __init__(self, params: Params, model: Model) -> None:
+        self.params = params
+        self.rebuild(model)
+
+    def rebuild(self, model: Model) -> None:
+        n = model.n_particles
+        self._all = np.arange(n, dtype=np.int64)
+        self.air = np.zeros((n, 3))                  # last Eq. 5 air per particle (for diagnostics)
+        self._area_vec = np.empty((n, 3))
+        self._area = np.empty(n)
+        target = end_particles(model) if self.params.target is InflowTarget.END_PARTICLES else model.inv_mass > 0.0
+        self._target = target
+
+    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+        """Add gain · w_i · proj_n(air_i) on free particles of attached films."""
+        p = self.params
+        vl, vr, gate = wand_gate(control)
+        attached = state.film_state == np.uint8(FilmState.ATTACHED)
+        if gate == 0.0 or (not vl.any() and not vr.any()) or p.gain == 0.0 or not attached.any():
+            self.air[:] = 0.0
+            return
+        inflow_air(state.x, self._all, np.asarray(control.left, dtype=np.float64),
+                   np.asarray(control.right, dtype=np.float64), vl, vr, -p.v_wm * gate, self.air)
+        mask = self._target & attached[model.film_of_vertex]
+        frame_area_vectors(model, state, self._area_vec, self._area)
+        normal_projection_force(self._area_vec, self.air, state.alive, p.gain,
+                                p.weighting is ForceWeighting.AREA, mask, forces)
+
+    def omega_sq_bound(self, model: Model, state: State) -> float:
+        return 0.0       # a follower load: no stiffness of its own
+
+    def damping_rate(self, model: Model, state: State) -> float:
+        return 0.0
+
+
+def parse_common(effect: str, params: dict, fields: set[str]) -> dict[str, Any]:
+    """Reject unknown keys and convert enum names for the air effects."""
+    reject_unknown(effect, params, fields)
+    prm: dict[str, Any] = dict(params)
+    if "weighting" in prm:
+        prm["weighting"] = parse_enum(f"{effect}.weighting", prm["weighting"], ForceWeighting)
+    if "target" in prm:
+        prm["target"] = parse_enum(f"{effect}.target", prm["target"], InflowTarget)
+    return prm
+
+
+def build(params: dict, model: Model) -> AirInflowEffect:
+    """Build the air inflow effect from scene parameters (see Params)."""
+    return AirInflowEffect(Params(**parse_common("air_inflow", params, set(Params.__dataclass_fields__))), model)

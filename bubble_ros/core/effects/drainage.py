@@ -1,0 +1,163 @@
+"""Position-dependent draining (paper Eq. 14–15): each particle passes water to its one-ring neighbour most aligned with gravity.
+
+Two laws (`DrainageLaw`):
+- PAPER: Eq. 15, e_j += d_dir/Sticky per frame (0.02 s) in paper thickness units, mapped to nanometres
+  (the same mapping as λ_thi in bursting): a thickness-independent drain rate d_dir·1 nm/(Sticky·0.02 s).
+- LUBRICATION: the flux of a vertical film with immobile surfaces, q = ρ g_∥ e³/(3μ) per unit width
+  (Mysels et al. 1959), whose solution from a uniform film is h(z, t) = √(μz/(ρgt)).
+Water moves as volumes (state.water), so the total is conserved to rounding; the outgoing fraction is
+1 − exp(−rate·h), never more than the particle holds. Receivers gather from the neighbours that chose
+them. state.thickness is rescaled by water_new/water_old (area unchanged within the pass). Drainage is
+slow (seconds), so it runs once per `interval` (default the 0.02 s frame) on the accumulated time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from bubble_ros.core.effects.film_kernels import check_range, parse_enum, reject_unknown, vertex_area_vectors
+from bubble_ros.core.errors import FilmError
+from bubble_ros.core.model import Control, Model, State
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+LIQUID_DENSITY = 1000.0
+PAPER_THICKNESS_UNIT = 1e-9     # m per paper thickness unit
+PAPER_FRAME = 0.02              # s, the paper's step in which Eq. 15 is applied once
+
+
+class DrainageLaw(Enum):
+    PAPER = "paper"
+    LUBRICATION = "lubrication"
+
+
+@dataclass(frozen=True)
+class Params:
+    """Sticky (paper Eq. 15, [20, 30]), the law, viscosity μ (Pa·s, lubrication law), how often it runs (s)."""
+
+    sticky: float = 25.0
+    law: DrainageLaw = DrainageLaw.PAPER
+    viscosity: float = 1e-3
+    interval: float = PAPER_FRAME
+
+    def __post_init__(self) -> None:
+        check_range("drainage.sticky", self.sticky, 1.0, 1000.0)
+        check_range("drainage.interval", self.interval, 0.0, 1.0)
+        check_range("drainage.viscosity", self.viscosity, 1e-4, 10.0)
+        if not isinstance(self.law, DrainageLaw):
+            raise FilmError(f"drainage.law = {self.law!r} must be a DrainageLaw")
+
+
+@njit(cache=True)
+def choose_outflow(x, water, thickness, ring_ptr, ring_nbr, alive, g, law_lubrication, paper_rate, lub_coeff,
+                   h, target, out):
+    """Per vertex: target = most gravity-aligned live neighbour (Eq. 14, lowest index on ties, -1 if none), out = volume sent."""
+    gn = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+    for i in range(x.shape[0]):
+        target[i] = -1
+        out[i] = 0.0
+        if not alive[i] or water[i] <= 0.0 or thickness[i] <= 0.0:
+            continue
+        best = 0.0
+        best_len = 1.0
+        for k in range(ring_ptr[i], ring_ptr[i + 1]):
+            j = ring_nbr[k]
+            if not alive[j]:
+                continue
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            length = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if length <= 0.0:
+                continue
+            d = (dx * g[0] + dy * g[1] + dz * g[2]) / (length * gn)
+            if d > best:
+                best = d
+                best_len = length
+                target[i] = j
+        if target[i] < 0:
+            continue
+        e = thickness[i]
+        if law_lubrication:
+            rate = lub_coeff * best * e * e / best_len       # ρ g d e² / (3 μ l), 1/s
+        else:
+            rate = paper_rate * best / e                      # (d/Sticky)·unit/frame ÷ e, 1/s
+        out[i] = water[i] * (1.0 - math.exp(-rate * h))
+
+
+@njit(cache=True)
+def gather_water(water, thickness, ring_ptr, ring_nbr, target, out, new_water, new_thickness):
+    """new_water_j = water_j − out_j + Σ_{i ∈ ring(j), target_i = j} out_i; thickness scaled by the same ratio."""
+    for j in range(water.shape[0]):
+        w = water[j] - out[j]
+        for k in range(ring_ptr[j], ring_ptr[j + 1]):
+            i = ring_nbr[k]
+            if target[i] == j:
+                w += out[i]
+        new_water[j] = w
+        if water[j] > 0.0:
+            new_thickness[j] = thickness[j] * (w / water[j])
+        else:
+            new_thickness[j] = thickness[j]
+
+
+class DrainageEffect:
+    """Moves water downhill along the mesh each substep; adds no force."""
+
+    name = "drainage"
+
+    def __init__(self, params: Params, model: Model) -> None:
+        self.params = params
+        self._clock = 0.0
+        self.rebuild(model)
+
+    def rebuild(self, model: Model) -> None:
+        n = model.n_particles
+        self._target = np.empty(n, dtype=np.int32)
+        self._out = np.empty(n)
+        self._water = np.empty(n)
+        self._thickness = np.empty(n)
+        self._area_vec = np.empty((n, 3))
+        self._area = np.empty(n)
+
+    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+        """Drain the water of the time accumulated since the last pass once it reaches `interval` (in place)."""
+        p = self.params
+        self._clock += h
+        if self._clock < p.interval * (1.0 - 1e-9):
+            return
+        h, self._clock = self._clock, 0.0
+        lub = p.law is DrainageLaw.LUBRICATION
+        paper_rate = PAPER_THICKNESS_UNIT / (p.sticky * PAPER_FRAME)
+        lub_coeff = LIQUID_DENSITY * float(np.linalg.norm(GRAVITY)) / (3.0 * p.viscosity)
+        choose_outflow(state.x, state.water, state.thickness, model.ring_ptr, model.ring_nbr, state.alive, GRAVITY,
+                       lub, paper_rate, lub_coeff, h, self._target, self._out)
+        gather_water(state.water, state.thickness, model.ring_ptr, model.ring_nbr, self._target, self._out,
+                     self._water, self._thickness)
+        received = (state.water <= 0.0) & (self._water > 0.0)
+        state.water[:] = self._water
+        state.thickness[:] = self._thickness
+        if received.any():       # a dry particle got water: thickness from its barycentric area
+            vertex_area_vectors(state.x, model.triangles, model.vt_ptr, model.vt_tri, state.alive,
+                                self._area_vec, self._area)
+            ok = received & (self._area > 0.0)
+            state.thickness[ok] = state.water[ok] / self._area[ok]
+
+    def omega_sq_bound(self, model: Model, state: State) -> float:
+        return 0.0
+
+    def damping_rate(self, model: Model, state: State) -> float:
+        return 0.0
+
+
+def build(params: dict, model: Model) -> DrainageEffect:
+    """Build the drainage effect from scene parameters (see Params)."""
+    reject_unknown("drainage", params, set(Params.__dataclass_fields__))
+    prm: dict[str, Any] = dict(params)
+    if "law" in prm:
+        prm["law"] = parse_enum("drainage.law", prm["law"], DrainageLaw)
+    return DrainageEffect(Params(**prm), model)
