@@ -76,6 +76,14 @@ class State:
     film_age: np.ndarray           # (F,) float64 seconds since the film formed (Marangoni → Gibbs)
     film_volume0: np.ndarray       # (F,) float64 enclosed volume at pinch-off (Boyle), 0 for films
     time: float = 0.0              # simulated seconds
+    # Filled once per frame by Simulation from core.geometry (effects read them, never recompute).
+    area: np.ndarray = field(default_factory=lambda: np.zeros(0))             # (N,) Meyer mixed Voronoi area, m^2
+    normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))      # (N,3) unit area-weighted normals
+    film_volume: np.ndarray = field(default_factory=lambda: np.zeros(0))      # (F,) current enclosed volume, m^3
+    # Aerosol droplets made by bursting (paper sec. 6.1); free spheres, not film particles.
+    droplet_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (D,3) m
+    droplet_v: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (D,3) m/s
+    droplet_r: np.ndarray = field(default_factory=lambda: np.zeros(0))        # (D,) radius, m
 
 
 @dataclass

@@ -1,0 +1,155 @@
+"""Scene YAML → typed, validated Scene: tool, input, frame step, integrator and the ordered effects.
+
+A name resolves to `config/scenes/<name>.yaml` next to the package; effect modules are not imported here
+(only Simulation builds them), so loading a scene never pulls in an effect it does not list.
+"""
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from bubble_ros.core.effects.base import EFFECT_MODULES
+from bubble_ros.core.errors import FilmError
+from bubble_ros.core.params import PAPER_FRAME_DT, check_table2, from_mapping, ranged
+from bubble_ros.core.tools import ToolKind, ToolParams
+
+SCENES_DIR = Path(__file__).resolve().parents[2] / "config" / "scenes"
+SCENE_KEYS = ("name", "description", "figure", "tool", "input", "frame_dt", "integrator", "effects")
+
+
+class InputSource(Enum):
+    """Where the wand motion comes from: a synthetic gesture (input.synthetic.Gesture values) or a bag."""
+
+    STRAIGHT = "straight"
+    ONE_HAND_CIRCLE = "one_hand_circle"
+    BOTH_CIRCLE = "both_circle"
+    TWISTED_REDIRECTIONS = "twisted_redirections"
+    UP_DOWN = "up_down"
+    LIFT_FROM_BOTTOM = "lift_from_bottom"
+    SINGLE_WAND_LIFT = "single_wand_lift"
+    BAG = "bag"
+
+
+class IntegratorKind(Enum):
+    """Time integrator of the film step."""
+
+    SEMI_IMPLICIT = "semi_implicit"   # paper Eq. 12-13 (integrate.symplectic_euler), substeps from the stability bound
+    IMPLICIT = "implicit"             # integrate.implicit_euler: one Newton step + PCG per substep (springs' Jacobian)
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    """Input of a scene: gesture or bag, noise seed and duration."""
+
+    source: InputSource = InputSource.STRAIGHT
+    seed: int = ranged(0, 0, 2**31 - 1)
+    duration_s: float = ranged(12.0, 0.1, 3600.0)
+    bag: str | None = None
+
+
+@dataclass(frozen=True)
+class IntegratorSpec:
+    """Integrator and the stability-bound settings (substeps = substeps_for(frame_dt, ω², c, safety))."""
+
+    method: IntegratorKind = IntegratorKind.SEMI_IMPLICIT
+    safety: float = ranged(0.5, 0.01, 1.0)
+    max_substeps: int = ranged(4096, 1, 1_000_000)
+    implicit_substeps: int = ranged(1, 1, 1000)    # substeps per frame with the implicit method
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene; `effects` keeps the YAML order (name → params passed to the module's build)."""
+
+    name: str
+    tool: ToolParams = field(default_factory=ToolParams)
+    input: InputSpec = field(default_factory=InputSpec)
+    frame_dt: float = PAPER_FRAME_DT
+    integrator: IntegratorSpec = field(default_factory=IntegratorSpec)
+    effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    description: str = ""
+    figure: str | None = None
+    path: Path | None = None
+
+    def missing_effect_modules(self) -> list[str]:
+        """Listed effects whose module is not installed yet (found without importing it)."""
+        return [n for n in self.effects
+                if importlib.util.find_spec(f"bubble_ros.core.effects.{EFFECT_MODULES[n]}") is None]
+
+
+def available_scenes() -> list[str]:
+    """Names of the shipped scenes."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.yaml"))
+
+
+def _resolve(path_or_name: str | Path) -> Path:
+    s = str(path_or_name)
+    if isinstance(path_or_name, Path) or s.endswith((".yaml", ".yml")) or "/" in s:
+        path = Path(path_or_name)
+    else:
+        path = SCENES_DIR / f"{s}.yaml"
+    if not path.is_file():
+        raise FilmError(f"scene {s!r} not found (looked at {path}); shipped scenes: {', '.join(available_scenes())}")
+    return path
+
+
+def parse_effects(data: Any) -> dict[str, dict[str, Any]]:
+    """Validate the ordered `effects:` mapping (known names, mapping params, Table 2 ranges)."""
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise FilmError("effects must be a mapping of effect name -> params")
+    out: dict[str, dict[str, Any]] = {}
+    for name, params in data.items():
+        if name not in EFFECT_MODULES:
+            raise FilmError(f"effects: unknown effect {name!r}; allowed: {', '.join(sorted(EFFECT_MODULES))}")
+        params = {} if params is None else params
+        if not isinstance(params, Mapping):
+            raise FilmError(f"effects.{name} must be a mapping of parameters, got {params!r}")
+        check_table2(f"effects.{name}", params)
+        out[str(name)] = dict(params)
+    return out
+
+
+def scene_from_mapping(data: Any, name: str = "scene", path: Path | None = None) -> Scene:
+    """Scene from an already parsed YAML mapping."""
+    if not isinstance(data, Mapping):
+        raise FilmError(f"scene {name!r} must be a YAML mapping with keys: {', '.join(SCENE_KEYS)}")
+    unknown = sorted(set(data) - set(SCENE_KEYS))
+    if unknown:
+        raise FilmError(f"scene {name!r}: unknown key {unknown[0]!r}; allowed keys: {', '.join(SCENE_KEYS)}")
+    frame_dt = data.get("frame_dt", PAPER_FRAME_DT)
+    if isinstance(frame_dt, bool) or not isinstance(frame_dt, (int, float)) or abs(frame_dt - PAPER_FRAME_DT) > 1e-12:
+        raise FilmError(f"frame_dt = {frame_dt!r} must be the paper's h = {PAPER_FRAME_DT} s (Table 2), "
+                        "range [0.02, 0.02]")
+    tool = from_mapping(ToolParams, data.get("tool"), "tool")
+    if tool.kind is ToolKind.TWO_WAND and tool.reopen_distance <= tool.closing_distance:
+        raise FilmError(f"tool.reopen_distance = {tool.reopen_distance} must exceed tool.closing_distance = "
+                        f"{tool.closing_distance}")
+    inp = from_mapping(InputSpec, data.get("input"), "input")
+    if (inp.source is InputSource.BAG) != (inp.bag is not None):
+        raise FilmError("input.bag must be given exactly when input.source is 'bag'")
+    description = data.get("description", "")
+    figure = data.get("figure")
+    if not isinstance(description, str) or (figure is not None and not isinstance(figure, str)):
+        raise FilmError("description and figure must be strings")
+    return Scene(
+        name=str(data.get("name", name)), tool=tool, input=inp, frame_dt=float(frame_dt),
+        integrator=from_mapping(IntegratorSpec, data.get("integrator"), "integrator"),
+        effects=parse_effects(data.get("effects")), description=description, figure=figure, path=path,
+    )
+
+
+def load_scene(path_or_name: str | Path) -> Scene:
+    """Load and validate a scene by file path or shipped name (FilmError naming the bad key and its range)."""
+    path = _resolve(path_or_name)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise FilmError(f"scene {path}: invalid YAML: {exc}") from None
+    return scene_from_mapping(data, name=path.stem, path=path)

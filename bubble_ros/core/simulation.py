@@ -1,0 +1,349 @@
+"""The film simulator: wire update, topology (pinch-off, new films, compaction), geometry, substepped effects.
+
+The step is built from exactly the scene's effects (via build_effect); nothing else here knows which
+effects exist. Integration comes from core.integrate (symplectic_euler, substeps_for).
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+from bubble_ros.core.effects.base import Effect, build_effect
+from bubble_ros.core.errors import FilmError
+from bubble_ros.core.geometry import film_volumes, update_thickness, vertex_normals, voronoi_areas
+from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.scene import IntegratorKind, Scene
+from bubble_ros.core.tools import Ring, Rope, SolutionControl, film_arrays, make_wire, slerp_on_loop
+from bubble_ros.core.topology import append_film, compact, empty_model_state
+
+
+@dataclass
+class FilmSnapshot:
+    """Publishable copy of the film (dtypes fixed by docs/design.md)."""
+
+    positions: np.ndarray           # float32 (N,3)
+    thickness: np.ndarray           # float32 (N,) m
+    air_flow: np.ndarray            # float32 (N,) |air_i|
+    triangles: np.ndarray           # uint32 (T,3)
+    topology_generation: int
+    film_offsets: np.ndarray        # uint32 (F+1,)
+    film_states: np.ndarray         # uint8 (F,) FilmState values
+    film_volumes: np.ndarray        # float32 (F,) m^3 (0 for attached films)
+    wire: np.ndarray                # float32 (W,3)
+    solution_level: float
+    droplet_positions: np.ndarray   # float32 (D,3)
+    droplet_velocities: np.ndarray  # float32 (D,3)
+    droplet_radii: np.ndarray       # float32 (D,)
+
+
+SEAT_TOLERANCE = 0.05   # m: first wand tips farther than this from the scene's left0/right0 re-mesh the tool
+
+
+def _load_integrate():
+    try:
+        return importlib.import_module("bubble_ros.core.integrate")
+    except ModuleNotFoundError as exc:
+        raise FilmError(f"the film integrator module bubble_ros.core.integrate is not available: {exc}") from None
+
+
+def _vec3(name: str, value) -> np.ndarray:
+    a = np.asarray(value, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise FilmError(f"control.{name} must be 3 finite numbers (m or m/s), got {value!r}")
+    return a
+
+
+class Simulation:
+    """Advances all films of one scene by fixed frames of scene.frame_dt with stability-bounded substeps."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self.tool = scene.tool
+        self._integrate = _load_integrate()
+        self.wire: Rope | Ring = make_wire(scene.tool)
+        self.solution = SolutionControl(1.0, scene.tool.solution_per_bubble, scene.tool.min_solution,
+                                        scene.tool.refill_z)
+        self.model, self.state = empty_model_state()
+        self.timings: dict[str, float] = {}
+        self.counters: dict[str, int] = {"bubbles": 0, "films": 0, "compactions": 0, "spawn_failures": 0,
+                                         "bubbles_removed": 0}
+        self.substeps = 0
+        self._last_film_end = -np.inf
+        self._boundary_target = np.zeros((0, 3))
+        self.effects: list[tuple[str, Effect]] = []
+        self._seated = not scene.tool.seat_on_first_control
+        self._spawn_film()
+        for name, params in scene.effects.items():
+            try:
+                self.effects.append((name, build_effect(name, params, self.model)))
+            except ModuleNotFoundError as exc:
+                raise FilmError(f"effect {name!r} is listed by scene {scene.name!r} but its module is "
+                                f"missing: {exc}") from None
+        self._forces = np.zeros((self.model.n_particles, 3))
+        self._implicit = scene.integrator.method is IntegratorKind.IMPLICIT
+        if self._implicit and not any(hasattr(e, "jacobian") for _, e in self.effects):
+            raise FilmError("integrator.method 'implicit' needs an effect with a spring Jacobian (surface_tension)")
+        self._update_geometry()
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def time(self) -> float:
+        """Simulated seconds."""
+        return self.state.time
+
+    def attached_film(self) -> int | None:
+        """Index of the film on the tool, or None."""
+        k = np.flatnonzero(self.state.film_state == FilmState.ATTACHED)
+        return int(k[0]) if k.shape[0] else None
+
+    def step(self, control: Control) -> None:
+        """Advance one frame of scene.frame_dt driven by the wand control."""
+        ctl = Control(left=_vec3("left", control.left), right=_vec3("right", control.right),
+                      left_velocity=_vec3("left_velocity", control.left_velocity),
+                      right_velocity=_vec3("right_velocity", control.right_velocity),
+                      left_tracked=bool(control.left_tracked), right_tracked=bool(control.right_tracked))
+        dt = self.scene.frame_dt
+        timings: dict[str, float] = {}
+        t0 = _time.perf_counter()
+        if not self._seated:
+            self._seat(ctl)
+        self.wire.update(ctl, dt)
+        self.solution.maybe_refill(ctl)
+        t1 = _time.perf_counter()
+        timings["wire"] = t1 - t0
+        self._topology()
+        t2 = _time.perf_counter()
+        timings["topology"] = t2 - t1
+        self._drive_boundary(dt)
+        self._update_geometry()
+        t3 = _time.perf_counter()
+        timings["geometry"] = t3 - t2
+        for name, _ in self.effects:
+            timings[name] = 0.0
+        timings["integrate"] = 0.0
+        t_start = self.state.time
+        self._substeps(ctl, dt, timings)
+        b = self.model.boundary
+        if b.shape[0]:
+            self.state.x[b] = self._boundary_target
+        self.state.film_age += dt
+        self.state.time = t_start + dt
+        if not np.all(np.isfinite(self.state.x)) or not np.all(np.isfinite(self.state.v)):
+            raise FilmError("film positions became non-finite; lower integrator.safety or the effect stiffness")
+        timings["total"] = _time.perf_counter() - t0
+        self.timings = timings
+
+    def snapshot(self) -> FilmSnapshot:
+        """Float32/uint32 copies of the current film, wire and droplets."""
+        s, m = self.state, self.model
+        vol = np.where(s.film_state == FilmState.ATTACHED, 0.0, np.abs(s.film_volume)) if s.film_volume.shape[0] \
+            else np.zeros(m.n_films)
+        return FilmSnapshot(
+            positions=s.x.astype(np.float32), thickness=s.thickness.astype(np.float32),
+            air_flow=np.linalg.norm(s.air, axis=1).astype(np.float32), triangles=m.triangles.astype(np.uint32),
+            topology_generation=int(m.generation), film_offsets=m.film_offsets.astype(np.uint32),
+            film_states=s.film_state.astype(np.uint8), film_volumes=vol.astype(np.float32),
+            wire=self.wire.points.astype(np.float32), solution_level=float(self.solution.level),
+            **self._droplets(),
+        )
+
+    def _droplets(self) -> dict[str, np.ndarray]:
+        """Droplets in state plus those of any effect owning a droplet pool (bursting)."""
+        xs, vs, rs = [self.state.droplet_x.reshape(-1, 3)], [self.state.droplet_v.reshape(-1, 3)], \
+            [self.state.droplet_r.reshape(-1)]
+        for _, effect in self.effects:
+            pool = getattr(effect, "droplets", None)
+            if pool is not None and hasattr(pool, "positions"):
+                xs.append(np.asarray(pool.positions).reshape(-1, 3))
+                vs.append(np.asarray(pool.velocities).reshape(-1, 3))
+                rs.append(np.asarray(pool.radii).reshape(-1))
+        return {"droplet_positions": np.concatenate(xs).astype(np.float32),
+                "droplet_velocities": np.concatenate(vs).astype(np.float32),
+                "droplet_radii": np.concatenate(rs).astype(np.float32)}
+
+    # ------------------------------------------------------------------ frame stages
+    def _substeps(self, ctl: Control, dt: float, timings: dict[str, float]) -> None:
+        model, state = self.model, self.state
+        if model.n_particles == 0:
+            self.substeps = 0
+            return
+        spec = self.scene.integrator
+        if self._implicit:
+            n = spec.implicit_substeps
+        else:
+            omega_sq = float(sum(e.omega_sq_bound(model, state) for _, e in self.effects))
+            damping = float(max((e.damping_rate(model, state) for _, e in self.effects), default=0.0))
+            n = int(self._integrate.substeps_for(dt, omega_sq, damping, spec.safety, spec.max_substeps))
+        n = max(n, 1)
+        self.substeps = n
+        h = dt / n
+        f = self._forces
+        jac = next((e for _, e in self.effects if hasattr(e, "jacobian")), None) if self._implicit else None
+        b = model.boundary
+        b_start = state.x[b].copy()
+        for step in range(1, n + 1):
+            f[:] = 0.0
+            for name, effect in self.effects:
+                ta = _time.perf_counter()
+                effect.apply(model, state, ctl, f, h)
+                timings[name] += _time.perf_counter() - ta
+            ta = _time.perf_counter()
+            if jac is None:
+                self._integrate.symplectic_euler(state.x, state.v, f, model.inv_mass, h)
+            else:
+                J = jac.jacobian(model, state)
+                self._integrate.implicit_euler(state.x, state.v, f, model.mass, model.inv_mass, model.ring_ptr,
+                                               model.ring_nbr, J.ring_rest, J.ring_k, J.kd, h)
+            if b.shape[0]:   # kinematic wire particles glide onto the wire, whatever the integrator does
+                state.x[b] = b_start + (step / n) * (self._boundary_target - b_start)
+            timings["integrate"] += _time.perf_counter() - ta
+            state.time += h
+
+    def _drive_boundary(self, dt: float) -> None:
+        """Boundary particles are kinematic: velocity set so the substeps carry them onto the wire."""
+        b = self.model.boundary
+        if b.shape[0] == 0:
+            self._boundary_target = np.zeros((0, 3))
+            return
+        self._boundary_target = slerp_on_loop(self.wire.points, self.model.boundary_wire)
+        self.state.v[b] = (self._boundary_target - self.state.x[b]) / dt
+
+    def _update_geometry(self) -> None:
+        m, s = self.model, self.state
+        s.area = voronoi_areas(s.x, m.triangles, m.vt_ptr, m.vt_tri)
+        update_thickness(s.water, s.area, s.thickness)
+        s.normal = vertex_normals(s.x, m.triangles, m.vt_ptr, m.vt_tri)
+        s.film_volume = film_volumes(s.x, m.triangles, m.film_of_vertex, m.n_films)
+
+    # ------------------------------------------------------------------ topology (the one place)
+    def _next_generation(self) -> int:
+        return int(self.model.generation) + 1
+
+    def _set(self, model: Model, state: State) -> None:
+        self.model, self.state = model, state
+        self._forces = np.zeros((model.n_particles, 3))
+        for _, effect in self.effects:
+            effect.rebuild(model)
+
+    def _topology(self) -> None:
+        k = self.attached_film()
+        if k is not None and self._should_pinch(k):
+            self._pinch_off(k)
+        self._mark_lost_bubbles()
+        if not np.all(self.state.alive):
+            had_film = self.attached_film() is not None
+            model, state = compact(self.model, self.state, self._next_generation())[:2]
+            self.counters["compactions"] += 1
+            self._set(model, state)
+            if had_film and self.attached_film() is None:      # the film on the tool burst
+                self._last_film_end = self.state.time
+        if self.attached_film() is None and self._can_spawn():
+            self._spawn_film()
+
+    def _should_pinch(self, k: int) -> bool:
+        if self.state.film_age[k] < self.tool.min_film_age:
+            return False
+        if isinstance(self.wire, Rope):
+            return self.wire.tip_distance() < self.tool.closing_distance
+        ring = self.wire
+        if ring.through_plane_speed() >= self.tool.flick_speed:
+            return True
+        a, b = self.model.film_offsets[k], self.model.film_offsets[k + 1]
+        depth = np.abs((self.state.x[a:b] - ring.center) @ ring.normal).max(initial=0.0)
+        return bool(depth >= self.tool.ring_pinch_depth * self.tool.ring_radius)
+
+    def _can_spawn(self) -> bool:
+        if not self.solution.can_make_film():
+            return False
+        if self.state.time - self._last_film_end < self.tool.respawn_delay:
+            return False
+        if isinstance(self.wire, Rope):
+            return self.wire.tip_distance() >= self.tool.reopen_distance
+        return True
+
+    def _spawn_film(self) -> None:
+        try:
+            f = film_arrays(self.wire.points, self.tool, self.solution.level)
+        except FilmError:
+            self.counters["spawn_failures"] += 1
+            return
+        model, state = append_film(self.model, self.state, self._next_generation(), f.x, f.triangles,
+                                   f.rest_length, f.mass, f.inv_mass, f.water, f.boundary, f.boundary_wire,
+                                   f.spring_i, f.spring_j)
+        self.counters["films"] += 1
+        self._set(model, state)
+
+    def _seat(self, ctl: Control) -> None:
+        """Re-mesh the tool at the first tracked wand tips when they are far from tool.left0/right0."""
+        if not (ctl.right_tracked and (ctl.left_tracked or isinstance(self.wire, Ring))):
+            return
+        self._seated = True
+        off = max(float(np.linalg.norm(ctl.left - np.array(self.tool.left0))),
+                  float(np.linalg.norm(ctl.right - np.array(self.tool.right0))))
+        if off <= SEAT_TOLERANCE or self.model.n_films != 1 or self.attached_film() != 0:
+            return
+        self.tool = dataclasses.replace(self.tool, left0=tuple(ctl.left.tolist()),
+                                        right0=tuple(ctl.right.tolist()))
+        self.wire = make_wire(self.tool)
+        generation = self.model.generation
+        model, state = empty_model_state()
+        state.time = self.state.time
+        self.model, self.state = dataclasses.replace(model, generation=generation), state
+        self._spawn_film()
+
+    def _pinch_off(self, k: int) -> None:
+        """Zip the boundary (vertex j with 2M-j) into a seam: the film becomes a closed, free bubble."""
+        model, state = self.model, self.state
+        b = model.boundary
+        n_b = b.shape[0]
+        half = n_b // 2
+        keep_side, drop_side = b[1:half], b[n_b - 1:half:-1]
+        state.x[keep_side] = 0.5 * (state.x[keep_side] + state.x[drop_side])
+        state.v[keep_side] = 0.5 * (state.v[keep_side] + state.v[drop_side])
+        remap = np.arange(model.n_particles)
+        remap[drop_side] = keep_side
+        a, e = int(model.film_offsets[k]), int(model.film_offsets[k + 1])
+        inv_mass = model.inv_mass.copy()
+        inv_mass[a:e] = 1.0 / model.mass[a:e]
+        seam = np.zeros(model.n_particles, bool)
+        seam[b[: half + 1]] = True
+        unzipped = dataclasses.replace(model, inv_mass=inv_mass, boundary=np.zeros(0, np.int32),
+                                       boundary_wire=np.zeros(0))
+        new_model, new_state, index = compact(unzipped, state, self._next_generation(), remap=remap)
+        seam_new = np.zeros(new_model.n_particles, bool)
+        seam_new[index[np.flatnonzero(seam)]] = True
+        touch = seam_new[new_model.spring_i] | seam_new[new_model.spring_j]
+        x = new_state.x
+        si, sj = new_model.spring_i[touch], new_model.spring_j[touch]
+        new_model.rest_length[touch] = np.linalg.norm(x[sj] - x[si], axis=1)
+        new_model.ring_rest[:] = new_model.rest_length[new_model.ring_spring]
+        vol = film_volumes(x, new_model.triangles, new_model.film_of_vertex, new_model.n_films)[k]
+        if vol < 0.0:
+            mine = new_model.film_of_vertex[new_model.triangles[:, 0]] == k
+            new_model.triangles[mine] = new_model.triangles[mine][:, [0, 2, 1]]
+            vol = -vol
+        new_state.film_state[k] = FilmState.BUBBLE
+        new_state.film_volume0[k] = vol
+        self.solution.use_for_bubble()
+        self.counters["bubbles"] += 1
+        self._last_film_end = state.time
+        self._set(new_model, new_state)
+
+    def _mark_lost_bubbles(self) -> None:
+        """Bubbles that touch the floor, and the oldest beyond max_bubbles, are removed."""
+        s, m = self.state, self.model
+        bubbles = np.flatnonzero(s.film_state == FilmState.BUBBLE)
+        drop = []
+        for k in bubbles:
+            a, b = m.film_offsets[k], m.film_offsets[k + 1]
+            if b > a and s.x[a:b, 2].min() < self.tool.floor_z:
+                drop.append(k)
+        rest = [k for k in bubbles if k not in drop]
+        drop += rest[: max(0, len(rest) - self.tool.max_bubbles)]
+        for k in drop:
+            s.alive[m.film_offsets[k]:m.film_offsets[k + 1]] = False
+            self.counters["bubbles_removed"] += 1

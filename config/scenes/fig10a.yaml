@@ -1,0 +1,18 @@
+# bubble_ros scene fig10a - Kim & Park 2017 Figure 10a
+# Format: docs/film.md. Table 2 keys (w_E, w_e, lambda_air, lambda_thi, sticky, lambda_col) are range-checked.
+name: fig10a
+figure: 10a
+description: 'Straight strokes with few redirections: the bubble grows straight (Table
+  1: 9452 particles).'
+tool: {kind: two_wand, particles: 9452, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03}
+input: {source: straight, seed: 0, duration_s: 12.0}
+frame_dt: 0.02
+integrator: {method: semi_implicit, safety: 0.5, max_substeps: 4096}
+effects:
+  surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07}
+  gravity: {}
+  air_drag: {rate: 5.0}
+  air_transfer: {lambda_air: 0.6, h_wire: 0.6, area_wm: 0.5}
+  air_pressure: {form: paper}
+  drainage: {sticky: 25.0}
+  bursting: {lambda_thi: 30.0}

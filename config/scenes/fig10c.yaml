@@ -1,0 +1,17 @@
+# bubble_ros scene fig10c - Kim & Park 2017 Figure 10c
+# Format: docs/film.md. Table 2 keys (w_E, w_e, lambda_air, lambda_thi, sticky, lambda_col) are range-checked.
+name: fig10c
+figure: 10c
+description: 'Both hands circle: ridges and valleys all over the bubble (9868).'
+tool: {kind: two_wand, particles: 9868, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03}
+input: {source: both_circle, seed: 0, duration_s: 12.0}
+frame_dt: 0.02
+integrator: {method: semi_implicit, safety: 0.5, max_substeps: 4096}
+effects:
+  surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07}
+  gravity: {}
+  air_drag: {rate: 5.0}
+  air_transfer: {lambda_air: 0.6, h_wire: 0.6, area_wm: 0.5}
+  air_pressure: {form: paper}
+  drainage: {sticky: 25.0}
+  bursting: {lambda_thi: 30.0}

@@ -1,0 +1,24 @@
+# bubble_ros scene fig11b - Kim & Park 2017 Figure 11b
+# Format: docs/film.md. Table 2 keys (w_E, w_e, lambda_air, lambda_thi, sticky, lambda_col) are range-checked.
+name: fig11b
+figure: 11b
+description: Bursting with the single-wand ring lifted from the solution (25650).
+tool:
+  kind: single_ring
+  particles: 25650
+  ring_radius: 0.3
+  ring_normal0: [0.0, 0.0, 1.0]
+  left0: [-0.3, 0.0, 0.9]
+  right0: [0.3, 0.0, 0.9]
+  w_e: 0.03
+input: {source: single_wand_lift, seed: 0, duration_s: 12.0}
+frame_dt: 0.02
+integrator: {method: semi_implicit, safety: 0.5, max_substeps: 4096}
+effects:
+  surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07}
+  gravity: {}
+  air_drag: {rate: 5.0}
+  air_transfer: {lambda_air: 0.6, h_wire: 0.6, area_wm: 0.5}
+  air_pressure: {form: paper}
+  drainage: {sticky: 25.0}
+  bursting: {lambda_thi: 50.0}

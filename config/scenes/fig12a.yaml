@@ -1,0 +1,16 @@
+# bubble_ros scene fig12a - Kim & Park 2017 Figure 12a
+# Format: docs/film.md. Table 2 keys (w_E, w_e, lambda_air, lambda_thi, sticky, lambda_col) are range-checked.
+name: fig12a
+figure: 12a
+description: 'Existing method [3]: wand inflow and internal pressure only, no air
+  flow transfer (10026).'
+tool: {kind: two_wand, particles: 10026, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03}
+input: {source: straight, seed: 0, duration_s: 12.0}
+frame_dt: 0.02
+integrator: {method: semi_implicit, safety: 0.5, max_substeps: 4096}
+effects:
+  surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07}
+  gravity: {}
+  air_drag: {rate: 5.0}
+  air_inflow: {h_wire: 0.6, area_wm: 0.5}
+  air_pressure: {form: physical, gamma: 0.03}

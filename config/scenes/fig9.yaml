@@ -1,0 +1,19 @@
+# bubble_ros scene fig9 - Kim & Park 2017 Figure 9
+# Format: docs/film.md. Table 2 keys (w_E, w_e, lambda_air, lambda_thi, sticky, lambda_col) are range-checked.
+name: fig9
+figure: '9'
+description: 'Soap-solution control: each bubble uses 0.25 of the solution, films
+  follow at 1.0, 0.75, 0.5.'
+tool: {kind: two_wand, particles: 10000, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03,
+  solution_per_bubble: 0.25, min_solution: 0.5}
+input: {source: up_down, seed: 0, duration_s: 30.0}
+frame_dt: 0.02
+integrator: {method: semi_implicit, safety: 0.5, max_substeps: 4096}
+effects:
+  surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07}
+  gravity: {}
+  air_drag: {rate: 5.0}
+  air_transfer: {lambda_air: 0.6, h_wire: 0.6, area_wm: 0.5}
+  air_pressure: {form: paper}
+  drainage: {sticky: 25.0}
+  bursting: {lambda_thi: 30.0}
