@@ -22,7 +22,7 @@ from bubble_ros.input.bodies import BodySelector, BodySelectorConfig
 from bubble_ros.input.errors import InputError
 from bubble_ros.input.stabilizer import StabilizerConfig, WandStabilizer
 from bubble_ros.io import messages as conv
-from bubble_ros.io.bags import BagReader, BagWriter
+from bubble_ros.io.bags import BagReader, BagWriter, canonical_cdr
 from bubble_ros.io.errors import BagError
 from bubble_ros.nodes import qos
 from bubble_ros_msgs.msg import Skeleton, WandPair
@@ -130,7 +130,7 @@ def replay(args: argparse.Namespace) -> int:
             writer.add_topic(topic, msgtype)
         for message in tqdm(skeletons, unit="skeleton", disable=args.no_progress, file=sys.stderr):
             for topic, stamp, data in pipeline.feed(message.data):
-                writer.write(topic, stamp, data)
+                writer.write(topic, stamp, canonical_cdr(data, OUTPUT_TYPES[topic]))
                 if logger is not None and topic == qos.FILM_MESH:
                     logger.log_snapshot(stamp, pipeline.driver.simulation.snapshot())
     wall = time.perf_counter() - started

@@ -32,6 +32,7 @@ class InputSource(Enum):
     UP_DOWN = "up_down"
     LIFT_FROM_BOTTOM = "lift_from_bottom"
     SINGLE_WAND_LIFT = "single_wand_lift"
+    BLOW_AND_CLOSE = "blow_and_close"
     BAG = "bag"
 
 
@@ -75,6 +76,13 @@ class Scene:
     description: str = ""
     figure: str | None = None
     path: Path | None = None
+
+    def to_yaml(self) -> str:
+        """The scene as YAML text (its file's text when loaded from one), for the latched /bubble/scene topic."""
+        if self.path is not None and self.path.is_file():
+            return self.path.read_text()
+        return yaml.safe_dump({"name": self.name, "description": self.description,
+                               "effects": {k: dict(v) for k, v in self.effects.items()}}, sort_keys=False)
 
     def missing_effect_modules(self) -> list[str]:
         """Listed effects whose module is not installed yet (found without importing it)."""

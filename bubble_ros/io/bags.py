@@ -118,6 +118,16 @@ def default_typestore() -> Typestore:
     return build_typestore()
 
 
+def canonical_cdr(data: bytes, msgtype: str, store: Typestore | None = None) -> bytes:
+    """The same message re-encoded with zeroed padding: rclpy/Fast-CDR leave CDR padding bytes
+    uninitialised, so equal messages can differ in bytes across processes; these bytes do not."""
+    store = store or default_typestore()
+    try:
+        return bytes(store.serialize_cdr(store.deserialize_cdr(data, msgtype), msgtype))
+    except Exception as err:
+        raise BagError(f"bytes do not decode as {msgtype}: {err}") from err
+
+
 def bubble_msgtypes(store: Typestore | None = None) -> list[str]:
     """Names of the bubble_ros message types in the typestore."""
     return sorted(t for t in (store or default_typestore()).types if t.startswith(f"{MSG_PACKAGE}/"))

@@ -43,6 +43,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while a callback was still publishing: a clean stop
     finally:
         if node is not None:
             node.destroy_node()

@@ -124,7 +124,8 @@ class SkeletonPublisherNode(Node):
             raise ParameterError("parameter 'bag_path' is empty; source=bag needs a bag directory or .mcap file")
         try:
             reader = BagReader(path)
-            self._bag = [(stamp, raw) for topic, _type, stamp, raw in reader.messages(topics=[self.config["bag_topic"]])]
+            topic = self.config["bag_topic"]
+            self._bag = [(m.stamp_ns, m.data) for m in reader if m.topic == topic]
         except BagError as exc:
             raise ParameterError(f"parameter 'bag_path' = {path!r}: {exc}") from exc
         if not self._bag:

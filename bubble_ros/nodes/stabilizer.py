@@ -62,7 +62,9 @@ class StabilizerNode(Node):
         silent_ns = self.get_clock().now().nanoseconds - self._last_input_clock_ns
         if silent_ns < self.config["hold_after_s"] * 1e9:
             return
-        estimate = self.stabilizer.hold(self._last_input_ns + silent_ns)
+        # One hold period per tick past the last input: never far ahead of frames still queued.
+        self._last_input_ns += int(1e9 / self.config["hold_rate_hz"])
+        estimate = self.stabilizer.hold(self._last_input_ns)
         if estimate is not None:
             self._publish(estimate)
 

@@ -1,0 +1,196 @@
+"""The four executables as separate OS processes exchanging the custom messages (no launch)."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from conftest import BIN, REPO, wait_until
+
+rclpy = pytest.importorskip("rclpy")
+conv = pytest.importorskip("bubble_ros.io.messages")
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+BAG = REPO / "bags" / "straight"
+
+
+class Probe:
+    """A test-side node (own context and domain) collecting wands and meshes."""
+
+    def __init__(self, domain: int) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        from bubble_ros.nodes import qos
+        from bubble_ros_msgs.msg import FilmMesh, FilmTopology, WandPair
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("probe", context=self.context)
+        self.wands: list = []
+        self.meshes: list = []
+        self.topologies: list = []
+        self.node.create_subscription(WandPair, qos.WANDS, self.wands.append, qos.WANDS_QOS)
+        self.node.create_subscription(FilmMesh, qos.FILM_MESH, self.meshes.append, qos.MESH_QOS)
+        self.node.create_subscription(FilmTopology, qos.FILM_TOPOLOGY, self.topologies.append, qos.LATCHED_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+            if predicate():
+                return True
+        return bool(predicate())
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def probe(ros_domain):
+    p = Probe(ros_domain)
+    yield p
+    p.close()
+
+
+def _wand_midpoints(wands) -> dict[int, np.ndarray]:
+    out = {}
+    for w in wands:
+        left, right = conv.msg_to_wand_views(w)
+        out[conv.stamp_to_ns(w.header.stamp)] = 0.5 * (left.position + right.position)
+    return out
+
+
+def test_bag_drives_the_four_process_graph(node_procs, probe, tmp_path):
+    assert BAG.is_dir(), "bags/straight is missing: run `make bags`"
+    rrd = tmp_path / "graph.rrd"
+    sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")])
+    stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")])
+    viz = node_procs("visualizer", rrd_path=str(rrd), film_interval_s=0.0)
+    # The simulator compiles its kernels (numba cache) on first start: wait until it subscribes.
+    assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
+    assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 2, 60), stab.log() + viz.log()
+    skel = node_procs("skeleton_publisher", source="bag", bag_path=str(BAG))
+    assert skel.proc.wait(120) == 0, skel.log()
+    # The simulator may lag on a loaded machine: wait until it has stepped up to the last wand stamp.
+    probe.spin_until(lambda: False, 1.0)
+    last_wand = conv.stamp_to_ns(probe.wands[-1].header.stamp) if probe.wands else 0
+    probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_wand - 40_000_000,
+                     180)
+
+    assert len(probe.wands) > 100, stab.log()
+    assert len(probe.meshes) > 50, sim.log()
+    assert probe.topologies, "no topology was published (transient-local)"
+    mids = _wand_midpoints(probe.wands)
+    stamps = np.array(sorted(mids))
+    centroids, wand_mid = [], []
+    for mesh in probe.meshes:
+        positions = conv.read_float32(mesh.positions, 3)
+        assert positions.size and np.all(np.isfinite(positions)), "non-finite film positions"
+        # the film hangs on the wands: both wand tips are at the film's rim
+        stamp = conv.stamp_to_ns(mesh.header.stamp)
+        nearest = stamps[np.argmin(np.abs(stamps - stamp))]
+        offsets = np.asarray(mesh.film_offsets)
+        attached = positions[: offsets[1]] if len(offsets) > 1 else positions
+        centroids.append(attached.mean(axis=0))
+        wand_mid.append(mids[nearest])
+    centroids, wand_mid = np.array(centroids), np.array(wand_mid)
+    moving = np.ptp(wand_mid, axis=0) > 0.1
+    assert moving.any(), "the gesture did not move the wands"
+    for axis in np.flatnonzero(moving):  # the film follows the wands along every axis they move
+        r = np.corrcoef(centroids[:, axis], wand_mid[:, axis])[0, 1]
+        assert r > 0.8, f"film centroid does not follow the wands on axis {axis}: r = {r:.2f}"
+
+    for proc in (viz, stab, sim):
+        assert proc.stop() == 0, proc.log()
+    assert rrd.stat().st_size > 10_000
+
+
+def test_wrong_parameter_stops_with_its_name_and_range(ros_domain):
+    out = subprocess.run([str(BIN / "simulator"), "--ros-args", "-p", "max_catchup_frames:=0"],
+                         capture_output=True, text=True, timeout=120,
+                         env={**__import__("os").environ, "ROS_DOMAIN_ID": str(ros_domain)})
+    assert out.returncode == 2
+    assert "max_catchup_frames" in out.stderr and "[1, 500]" in out.stderr, out.stderr
+
+
+def test_unknown_scene_is_a_clear_error(ros_domain):
+    out = subprocess.run([str(BIN / "simulator"), "--ros-args", "-p", "scene:=no_such_scene"],
+                         capture_output=True, text=True, timeout=120,
+                         env={**__import__("os").environ, "ROS_DOMAIN_ID": str(ros_domain)})
+    assert out.returncode == 2 and "scene" in out.stderr and "no_such_scene" in out.stderr, out.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_nodes_exit_cleanly_on_signals(node_procs, probe, sig):
+    stab = node_procs("stabilizer")
+    assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/wands") > 0, 60), stab.log()
+    stab.proc.send_signal(sig)
+    assert stab.proc.wait(20) == 0, stab.log()
+
+
+def _canonical(msg, msgtype: str) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    from bubble_ros.io.bags import canonical_cdr
+
+    return canonical_cdr(serialize_message(msg), msgtype)
+
+
+def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
+    """Same bag: the separate-process graph publishes the messages bubble_replay writes, bit for bit."""
+    from bubble_ros.io.bags import BagReader
+
+    bag = REPO / "bags" / "twisted_redirections"
+    replayed = tmp_path / "replay"
+    out = subprocess.run([str(BIN / "bubble_replay"), str(bag), "-o", str(replayed), "--no-progress"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    offline = [m for m in BagReader(replayed) if m.topic in ("/bubble/wands", "/bubble/film/mesh")]
+
+    sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")])
+    stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")])
+    assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
+    assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 1, 60), stab.log()
+    skel = node_procs("skeleton_publisher", source="bag", bag_path=str(bag), speed=0.5)
+    assert skel.proc.wait(120) == 0, skel.log()
+    last_stamp = offline[-1].stamp_ns
+    probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_stamp, 30)
+
+    live = sorted(
+        [(conv.stamp_to_ns(m.header.stamp), 0, _canonical(m, "bubble_ros_msgs/msg/WandPair")) for m in probe.wands]
+        + [(conv.stamp_to_ns(m.header.stamp), 1, _canonical(m, "bubble_ros_msgs/msg/FilmMesh")) for m in probe.meshes])
+    live = [(s, k, d) for s, k, d in live if s <= last_stamp]
+    expected = sorted((m.stamp_ns, 0 if m.topic == "/bubble/wands" else 1, m.data) for m in offline)
+    n_wands = sum(1 for _, k, _ in expected if k == 0)
+    assert sum(1 for _, k, _ in live if k == 0) == n_wands, "a skeleton was dropped on the way (best-effort QoS)"
+    assert [s for s, _, _ in live] == [s for s, _, _ in expected]
+    mismatched = [s for (s, _, a), (_, _, b) in zip(live, expected) if a != b]
+    assert not mismatched, f"{len(mismatched)} of {len(live)} messages differ, first at {mismatched[0]} ns"
+
+
+def test_killed_recorder_keeps_all_but_the_last_second(node_procs, probe, tmp_path):
+    from bubble_ros.io.bags import BagReader
+
+    bag = tmp_path / "killed"
+    rec = node_procs("bag_recorder", output=str(bag), topics="['/bubble/skeleton', '/bubble/skeleton/ground_truth']")
+    node_procs("skeleton_publisher", source="synthetic", loop=True)
+    assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 1, 60), rec.log()
+    probe.spin_until(lambda: False, 4.0)
+    killed_at_ns = time.time_ns()
+    rec.proc.send_signal(signal.SIGKILL)
+    rec.proc.wait(10)
+    reader = BagReader(bag)
+    messages = list(reader)
+    assert reader.recovered, "a killed recorder cannot have closed its bag"
+    assert len(messages) > 50
+    newest = max(m.stamp_ns for m in messages)
+    assert killed_at_ns - newest <= 1_000_000_000 + 200_000_000, f"lost {(killed_at_ns - newest) / 1e9:.2f} s"
+    for m in messages[:5]:
+        reader.deserialize(m)  # decodes as the recorded type
