@@ -32,11 +32,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/config/scenes", glob("config/scenes/*.yaml")),
         (f"share/{PACKAGE}/msg", glob("msg/*.msg")),
-        (f"share/{PACKAGE}/bags", [p for p in glob("bags/*") if isfile(p)]),
-    ],
+    ] + [(f"share/{PACKAGE}/{folder}", [p for p in glob(f"{folder}/*") if isfile(p)]) for folder in glob("bags/*")],
     install_requires=["setuptools"],
     zip_safe=False,
     maintainer="bubble_ros engineers",

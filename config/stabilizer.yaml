@@ -26,8 +26,8 @@ stabilizer:
       velocity_time_s: 0.0
       pull_time_s: 0.05
     one_euro:
-      min_cutoff_hz: 0.1
-      beta: 5.0
+      min_cutoff_hz: 1.0
+      beta: 3.0
       d_cutoff_hz: 1.0
     holt:
       smoothing: 0.5
@@ -35,8 +35,21 @@ stabilizer:
       prediction: 0.5
       jitter_radius_m: 0.05
       max_deviation_m: 0.04
+    gate:                        # outlier gate in front of every filter (constant-velocity Kalman prediction)
+      enabled: true
+      accel_sigma_mps2: 3.5
+      axial_sigma_m: 0.0015
+      axial_sigma_per_m2: 0.0015
+      lateral_ratio: 0.5
+      suspect_sigma_m: 0.06
+      reject_at: 30.0
+      suspect_reject_at: 4.0
+      max_rejected: 3
+      forearm_tolerance_m: 0.04    # wrist-elbow length off by more than this: the sample is suspect
     left_joint: wrist_left
     right_joint: wrist_right
+    left_elbow_joint: elbow_left
+    right_elbow_joint: elbow_right
     rest_left_m: [-0.35, -0.3, 1.3]
     rest_right_m: [-0.35, 0.3, 1.3]
     bodies:

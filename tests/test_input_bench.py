@@ -50,3 +50,14 @@ def test_settings_cover_raw_the_three_filters_and_mark_one_default():
     assert labels[0] == "raw"
     assert {lab.split()[0] for lab in labels} == {"raw", "bspline", "one_euro", "holt"}
     assert sum("[DEFAULT]" in lab for lab in labels) == 1
+
+
+def test_gated_rows_share_the_default_gate_and_raw_is_ungated():
+    gate = StabilizerConfig().gate
+    rows = settings()
+    assert not rows[0].config.gate.enabled                      # the ÷raw reference is the bare measurement
+    for s in rows:
+        if "+gate" in s.label:
+            assert s.config.gate == gate and gate.enabled
+        else:
+            assert not s.config.gate.enabled

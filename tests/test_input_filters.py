@@ -6,9 +6,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from bubble_ros.input.errors import InputError
-from bubble_ros.input.filters import (BSPLINE_M, BSplineFoawFilter, BSplineFoawParams, FilterMethod, HoltFilter,
-                                      HoltParams, OneEuroFilter, OneEuroParams, _foaw, bspline_weights,
-                                      make_filter, one_euro_alpha)
+from bubble_ros.input.filters import (BSPLINE_M, BSplineFoawFilter, BSplineFoawParams, FilterMethod, ForearmCheck,
+                                      GateParams, GateVerdict, HoltFilter, HoltParams, InnovationGate,
+                                      OneEuroFilter, OneEuroParams, _foaw, bspline_weights, make_filter,
+                                      one_euro_alpha)
 
 DT = 1.0 / 30.0
 
@@ -102,10 +103,26 @@ def test_ramp_is_followed_without_steady_lag_by_predictive_filters(method):
     assert vel[-1, 0] == pytest.approx(0.8, rel=0.05)
 
 
+def test_foaw_tests_inner_samples_against_the_line_through_the_newest_sample():
+    # Janabi-Sharifi et al. 2000: the window is accepted while every inner sample lies within d of the line
+    # (LSQ slope) through the NEWEST sample. A newest sample 1.5 d off an exact ramp ends the window within
+    # two samples; the unanchored LSQ line used before absorbed it and kept 9 (the velocity then lagged).
+    ts = np.arange(17) * DT
+    v = np.array([0.5, 0.0, 0.0])
+    xs = ts[:, None] * v
+    xs[-1, 1] += 1.5 * 0.015
+    _, window = _foaw_slope(ts, xs, d=0.015, max_n=16)
+    assert window <= 2
+    xs[-1, 1] -= 0.7 * 0.015                               # 0.8 d: inside the bound, full window
+    _, window = _foaw_slope(ts, xs, d=0.015, max_n=16)
+    assert window == 16
+
+
 def test_bspline_stabiliser_reduces_still_jitter():
     rng = np.random.default_rng(4)
     noise = rng.normal(0, 0.01, (400, 3))
-    pos, _ = _run(BSplineFoawFilter(), noise)
+    # FOAW's d must bound the sample noise (here 17 mm RMS in 3-D) for the window to grow while still
+    pos, _ = _run(BSplineFoawFilter(BSplineFoawParams(foaw_noise_m=0.05)), noise)
     assert np.sqrt(np.mean(pos[50:] ** 2)) < 0.6 * np.sqrt(np.mean(noise[50:] ** 2))
 
 
@@ -181,3 +198,122 @@ def test_no_nan_for_any_finite_input(method, samples):
         t += dt
         pos, vel = f.update(t, np.array([x, y, z]), w)
         assert np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))
+
+
+# --- outlier stage (InnovationGate, ForearmCheck) on its own -------------------------------------------
+
+def _gate_feed(gate, xs, dt=DT, suspect=None):
+    return [gate.update(k * dt, np.asarray(x, float), bool(suspect[k]) if suspect is not None else False)
+            for k, x in enumerate(xs)]
+
+
+def _ramp(n, v=(0.3, 0.0, 0.0), start=(0.0, 0.2, 2.2)):
+    return [np.asarray(start) + np.asarray(v) * k * DT for k in range(n)]
+
+
+def test_gate_passes_trusted_samples_unchanged_even_through_a_sudden_reversal():
+    gate = InnovationGate()
+    xs = _ramp(30) + [p for p in reversed(_ramp(30))]
+    out = _gate_feed(gate, xs)
+    assert out[0][1] is GateVerdict.STARTED
+    assert all(v is GateVerdict.ACCEPTED for _, v in out[1:])
+    np.testing.assert_array_equal(np.array([o for o, _ in out]), np.array(xs))
+
+
+def test_gate_predictor_learns_the_ramp_velocity():
+    gate = InnovationGate()
+    _gate_feed(gate, _ramp(60))
+    np.testing.assert_allclose(gate.velocity, [0.3, 0.0, 0.0], atol=0.01)
+
+
+def test_gate_replaces_a_suspect_jump_by_the_prediction_and_reacquires_after_max_rejected():
+    p = GateParams(accel_sigma_mps2=5.0, suspect_sigma_m=0.03, suspect_reject_at=3.0, max_rejected=2)
+    gate = InnovationGate(p)
+    xs = _ramp(40)
+    _gate_feed(gate, xs)
+    k0 = len(xs)
+    jump = np.array([0.0, 0.0, 0.15])                     # body-crossing snap toward the torso
+    for i in range(p.max_rejected):
+        t = (k0 + i) * DT
+        truth = xs[0] + np.array([0.3, 0.0, 0.0]) * t
+        out, verdict = gate.update(t, truth + jump, True)
+        assert verdict is GateVerdict.REJECTED
+        np.testing.assert_allclose(out, truth, atol=0.005)  # the constant-velocity prediction
+    t = (k0 + p.max_rejected) * DT
+    z = xs[0] + np.array([0.3, 0.0, 0.0]) * t + jump
+    out, verdict = gate.update(t, z, True)
+    assert verdict is GateVerdict.REACQUIRED
+    np.testing.assert_array_equal(out, z)
+
+
+def test_gate_fuses_a_mildly_biased_suspect_sample_with_the_prediction():
+    gate = InnovationGate(GateParams(accel_sigma_mps2=5.0, suspect_sigma_m=0.05))
+    still = [np.array([0.0, 0.2, 2.2])] * 40
+    _gate_feed(gate, still)
+    z = still[0] + np.array([0.03, 0.0, 0.0])
+    out, verdict = gate.update(40 * DT, z, True)
+    assert verdict is GateVerdict.FUSED
+    assert 0.0 < out[0] < 0.3 * 0.03                      # mostly the prediction
+    # the same sample marked trusted passes as is
+    gate2 = InnovationGate(GateParams(accel_sigma_mps2=5.0, suspect_sigma_m=0.05))
+    _gate_feed(gate2, still)
+    out2, verdict2 = gate2.update(40 * DT, z, False)
+    assert verdict2 is GateVerdict.ACCEPTED and out2[0] == pytest.approx(0.03)
+
+
+def test_gate_rejects_a_trusted_teleport_beyond_reject_at_and_restarts_after_reset():
+    gate = InnovationGate(GateParams(reject_at=20.0))
+    _gate_feed(gate, [np.array([0.0, 0.2, 2.2])] * 20)
+    out, verdict = gate.update(20 * DT, np.array([1.0, 0.2, 2.2]), False)   # 1 m in one frame
+    assert verdict is GateVerdict.REJECTED and abs(out[0]) < 0.01
+    gate.reset()
+    out, verdict = gate.update(21 * DT, np.array([1.0, 0.2, 2.2]), False)
+    assert verdict is GateVerdict.STARTED and out[0] == 1.0
+
+
+def test_gate_measurement_noise_grows_with_depth():
+    # the same 4 cm suspect offset is rejected near the camera and fused far from it
+    verdicts = {}
+    for z in (1.0, 4.0):
+        gate = InnovationGate(GateParams(accel_sigma_mps2=1.0, suspect_sigma_m=0.005, suspect_reject_at=3.0))
+        p0 = np.array([0.0, 0.0, z])
+        _gate_feed(gate, [p0] * 40)
+        verdicts[z] = gate.update(40 * DT, p0 + np.array([0.0, 0.0, 0.04]), True)[1]
+    assert verdicts[1.0] is GateVerdict.REJECTED and verdicts[4.0] is GateVerdict.FUSED
+
+
+def test_gate_parameter_validation_names_the_field():
+    for name, value in (("accel_sigma_mps2", 0.0), ("lateral_ratio", -1.0), ("suspect_reject_at", 0.0),
+                        ("max_rejected", -1), ("forearm_tolerance_m", 2.0), ("axial_sigma_m", float("nan"))):
+        with pytest.raises(InputError, match=name):
+            GateParams(**{name: value})
+    with pytest.raises(InputError, match="enabled"):
+        GateParams(enabled="yes")  # type: ignore[arg-type]
+
+
+def test_forearm_check_learns_the_length_and_flags_a_wrist_that_breaks_it():
+    check = ForearmCheck(0.04)
+    elbow = np.array([0.0, 0.0, 2.4])
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        assert check.consistent(elbow + np.array([0.0, 0.0, -0.27]) + rng.normal(0, 0.005, 3), elbow)
+    assert check.length_m == pytest.approx(0.27, abs=0.005)
+    assert not check.consistent(elbow + np.array([0.0, 0.0, -0.17]), elbow)   # wrist snapped 10 cm back
+    assert check.consistent(elbow + np.array([0.0, 0.27, 0.0]), elbow)        # arm rotated, same length
+    assert ForearmCheck(0.0).consistent(elbow, elbow)                          # tolerance 0: off
+    # a lasting change (the tracker's arm model changed) is relearned after RELEARN samples, not flagged forever
+    longer = elbow + np.array([0.0, 0.0, -0.35])
+    flags = [check.consistent(longer, elbow) for _ in range(ForearmCheck.RELEARN + 5)]
+    assert not any(flags[:ForearmCheck.RELEARN - 2]) and all(flags[ForearmCheck.RELEARN:])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(finite, finite, st.floats(0.5, 6.0), st.floats(0.001, 0.5), st.booleans()),
+                min_size=1, max_size=40))
+def test_gate_never_outputs_nan_for_finite_input(samples):
+    gate = InnovationGate()
+    t = 0.0
+    for x, y, z, dt, suspect in samples:
+        t += dt
+        out, verdict = gate.update(t, np.array([x, y, z]), suspect)
+        assert np.all(np.isfinite(out)) and isinstance(verdict, GateVerdict)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from bubble_ros.input.errors import InputError
-from bubble_ros.input.filters import FilterMethod, OneEuroParams
+from bubble_ros.input.filters import FilterMethod, GateParams, OneEuroParams
 from bubble_ros.input.skeleton import JOINT_INDEX, JOINT_NAMES, TrackingState, make_frame
 from bubble_ros.input.stabilizer import COUNTER_REASONS, RotationInput, StabilizerConfig, WandStabilizer
 from bubble_ros.input.synthetic import Gesture, SyntheticSource
@@ -146,7 +146,7 @@ def test_lost_body_holds_both_wands():
 
 
 def test_speed_clamp_limits_the_step_of_a_jump():
-    s = stab(method=FilterMethod.NONE, max_speed_mps=3.0)
+    s = stab(method=FilterMethod.NONE, max_speed_mps=3.0, gate=GateParams(enabled=False))   # clamp alone
     before = _steady(s)
     e = s.update(frame(5, left=LEFT_CAM + np.array([1.0, 0.0, 0.0])))
     step = np.linalg.norm(e.left.position - before.left.position)
@@ -197,3 +197,60 @@ def test_synthetic_stream_gives_finite_wands_inside_the_volume(method):
         for w in (e.left, e.right):
             assert np.all(np.isfinite(w.position)) and np.all(np.isfinite(w.velocity))
             assert np.all(w.position >= lo) and np.all(w.position <= hi)
+
+
+# --- outlier gate in front of the filter ---------------------------------------------------------------
+
+def _moves(s, n, jump, state=TrackingState.TRACKED):
+    before = _steady(s, n)
+    e = s.update(frame(n, left=LEFT_CAM + jump, left_state=state))
+    return np.linalg.norm(e.left.position - before.left.position), e
+
+
+@pytest.mark.parametrize("method", list(FilterMethod))
+def test_inferred_snap_toward_the_torso_is_rejected_or_fused_for_every_method(method):
+    snap = np.array([0.0, 0.0, 0.12])
+    gated, _ = _moves(stab(method=method), 30, snap, TrackingState.INFERRED)
+    ungated, _ = _moves(stab(method=method, gate=GateParams(enabled=False)), 30, snap, TrackingState.INFERRED)
+    assert gated < 0.02 and gated <= ungated + 1e-12
+
+
+def test_tracked_wrist_that_breaks_the_forearm_length_is_suspect_and_held_near_the_prediction():
+    s = stab(method=FilterMethod.NONE)
+    step, e = _moves(s, 30, np.array([0.0, 0.0, 0.12]))        # elbow stays: forearm 7 cm shorter
+    assert s.counters["forearm_inconsistent"] == 1
+    assert s.counters["gate_rejected"] + s.counters["gate_fused"] == 1
+    assert step < 0.01 and e.left.tracked
+    raw = stab(method=FilterMethod.NONE, gate=GateParams(enabled=False))
+    assert _moves(raw, 30, np.array([0.0, 0.0, 0.12]))[0] == pytest.approx(0.12, abs=1e-6)
+
+
+def test_tracked_sudden_reversal_with_a_consistent_forearm_passes_the_gate_unchanged():
+    s = stab(method=FilterMethod.NONE)
+    xs = [LEFT_CAM + np.array([0.02 * k, 0.0, 0.0]) for k in range(20)]
+    xs += [xs[-1] - np.array([0.02 * k, 0.0, 0.0]) for k in range(1, 10)]
+    for k, x in enumerate(xs):
+        pos = np.zeros((len(JOINT_NAMES), 3))
+        pos[:, 2] = 2.5
+        pos[WL], pos[WR] = x, RIGHT_CAM
+        pos[JOINT_INDEX["elbow_left"]] = x + np.array([0.0, -0.25, 0.1])   # the forearm moves with the wrist
+        e = s.update(make_frame(10**9 + k * PERIOD_NS, 1, pos))
+        np.testing.assert_allclose(e.left.position, s.camera_to_world(x.astype(np.float32)), atol=1e-6)
+    assert s.counters["gate_rejected"] == 0 and s.counters["forearm_inconsistent"] == 0
+
+
+def test_trusted_teleport_is_rejected_then_reacquired():
+    s = stab(method=FilterMethod.NONE, gate=GateParams(reject_at=20.0, max_rejected=2, forearm_tolerance_m=0.0))
+    before = _steady(s, 30)
+    far = LEFT_CAM + np.array([1.0, 0.0, 0.0])
+    for k in range(30, 32):
+        e = s.update(frame(k, left=far))
+        assert np.linalg.norm(e.left.position - before.left.position) < 0.01
+    assert s.counters["gate_rejected"] == 2
+    s.update(frame(32, left=far))
+    assert s.counters["gate_reacquired"] == 1
+
+
+def test_config_rejects_a_gate_of_the_wrong_type():
+    with pytest.raises(InputError, match="gate"):
+        StabilizerConfig(gate={"enabled": True})  # type: ignore[arg-type]

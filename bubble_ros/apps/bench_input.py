@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bubble_ros.input.filters import BSplineFoawParams, FilterMethod, HoltParams, OneEuroParams, make_filter
+from bubble_ros.input.filters import (BSplineFoawParams, FilterMethod, GateParams, HoltParams, InnovationGate,
+                                      OneEuroParams, make_filter)
 from bubble_ros.input.stabilizer import StabilizerConfig, WandStabilizer
 from bubble_ros.input.synthetic import Gesture, SyntheticSource
 
@@ -32,26 +33,42 @@ class Setting:
     @property
     def is_default(self) -> bool:
         d = StabilizerConfig()
-        return self.config.method is d.method and self.config.filter_params() == d.filter_params()
+        return (self.config.method is d.method and self.config.filter_params() == d.filter_params()
+                and self.config.gate == d.gate)
+
+
+NO_GATE = GateParams(enabled=False)
 
 
 def settings() -> list[Setting]:
-    """Raw input, the paper's filter in a few settings, One Euro and Holt (published defaults included)."""
+    """Raw input, the paper's filter, One Euro and Holt (published defaults included), with and without the gate.
+
+    Every filter row runs behind the same outlier gate (StabilizerConfig().gate) unless marked "no gate";
+    "raw" is the ungated measurement, the reference of the ÷ columns.
+    """
     c = StabilizerConfig
-    d = StabilizerConfig()
-    out = [Setting("raw", c(method=FilterMethod.NONE))]
-    for bs in (BSplineFoawParams(), BSplineFoawParams(foaw_max_window=6),
-               BSplineFoawParams(foaw_max_window=30, foaw_noise_m=0.02),
+    gate = c().gate
+    out = [Setting("raw", c(method=FilterMethod.NONE, gate=NO_GATE)),
+           Setting("raw +gate", c(method=FilterMethod.NONE, gate=gate))]
+    paper = BSplineFoawParams()
+    out.append(Setting(f"bspline {_bs(paper)} (paper default) no gate",
+                       c(method=FilterMethod.BSPLINE_FOAW, bspline=paper, gate=NO_GATE)))
+    for bs in (paper, BSplineFoawParams(foaw_noise_m=0.015, pull_time_s=0.03),
+               BSplineFoawParams(foaw_noise_m=0.01, pull_time_s=0.0),
                BSplineFoawParams(foaw_noise_m=0.045, pull_time_s=0.15)):
-        out.append(Setting(f"bspline {_bs(bs)}" + (" (paper default)" if bs == BSplineFoawParams() else ""),
-                           c(method=FilterMethod.BSPLINE_FOAW, bspline=bs)))
-    for oe in (OneEuroParams(), OneEuroParams(0.3, 3.0), d.one_euro, OneEuroParams(0.1, 10.0)):
+        tag = " (paper default)" if bs == paper else ""
+        out.append(Setting(f"bspline {_bs(bs)}{tag} +gate", c(method=FilterMethod.BSPLINE_FOAW, bspline=bs)))
+    out.append(Setting("one_euro fc=0.1 beta=5 (old default) no gate",
+                       c(method=FilterMethod.ONE_EURO, one_euro=OneEuroParams(0.1, 5.0), gate=NO_GATE)))
+    for oe in (OneEuroParams(), OneEuroParams(0.1, 5.0), OneEuroParams(0.3, 5.0), OneEuroParams(1.0, 2.0),
+               OneEuroParams(1.0, 3.0), OneEuroParams(1.0, 5.0), OneEuroParams(1.0, 10.0)):
         tag = " (published default)" if oe == OneEuroParams() else ""
-        out.append(Setting(f"one_euro fc={oe.min_cutoff_hz:g} beta={oe.beta:g}{tag}",
+        out.append(Setting(f"one_euro fc={oe.min_cutoff_hz:g} beta={oe.beta:g}{tag} +gate",
                            c(method=FilterMethod.ONE_EURO, one_euro=oe)))
+    out.append(Setting("holt SDK default no gate", c(method=FilterMethod.HOLT, holt=HoltParams(), gate=NO_GATE)))
     for name, hp in (("SDK default", HoltParams()), ("smoothed", HoltParams(0.5, 0.1, 0.5, 0.1, 0.1)),
                      ("very smooth", HoltParams(0.7, 0.3, 1.0, 1.0, 1.0))):
-        out.append(Setting(f"holt {name}", c(method=FilterMethod.HOLT, holt=hp)))
+        out.append(Setting(f"holt {name} +gate", c(method=FilterMethod.HOLT, holt=hp)))
     return [Setting(s.label + (" [DEFAULT]" if s.is_default else ""), s.config) for s in out]
 
 
@@ -155,13 +172,18 @@ def overshoot_mm(run: Run, truth: Truth, events: dict[str, list[float]]) -> floa
 
 
 def cost_us(setting: Setting, positions: np.ndarray, t: np.ndarray, repeats: int = 3) -> float:
-    """Mean µs per filter update over recorded measurements (best of `repeats`)."""
+    """Mean µs per filter update, plus the gate update for gated settings (best of `repeats`)."""
     best = np.inf
+    gp = setting.config.gate
     for _ in range(repeats):
         f = make_filter(setting.config.method, setting.config.filter_params())
+        gate = InnovationGate(gp) if gp.enabled else None
         t0 = time.perf_counter()
         for k in range(t.shape[0]):
-            f.update(float(t[k]), positions[k], 1.0)
+            x = positions[k]
+            if gate is not None:
+                x = gate.update(float(t[k]), x, False)[0]
+            f.update(float(t[k]), x, 1.0)
         best = min(best, (time.perf_counter() - t0) / t.shape[0])
     return best * 1e6
 
@@ -185,8 +207,8 @@ def main(argv: list[str] | None = None) -> None:
     sets = settings()
     ref = WandStabilizer(StabilizerConfig())
     stats: dict[str, list[tuple[float, float, float, float, float]]] = {s.label: [] for s in sets}
-    print(f"{'gesture':22s} {'filter':46s} {'still':>7s} {'moving':>7s} {'lag':>6s} {'oversh':>7s}")
-    print(f"{'':22s} {'':46s} {'mm':>7s} {'mm':>7s} {'ms':>6s} {'mm':>7s}")
+    print(f"{'gesture':22s} {'filter':56s} {'still':>7s} {'moving':>7s} {'lag':>6s} {'oversh':>7s}")
+    print(f"{'':22s} {'':56s} {'mm':>7s} {'mm':>7s} {'ms':>6s} {'mm':>7s}")
     for gesture in Gesture:
         truth = Truth(SyntheticSource(gesture, 0), ref)
         for s in sets:
@@ -201,7 +223,7 @@ def main(argv: list[str] | None = None) -> None:
                 np.array([np.mean([r[i] for r in rows]) for i in range(4)] + [np.nan])
             stats[s.label].append(tuple(m))
             osh = f"{m[4]:7.1f}" if np.isfinite(m[4]) else f"{'-':>7s}"
-            print(f"{gesture.value:22s} {s.label:46s} {m[0]:7.1f} {m[1]:7.1f} {m[3]:6.0f} {osh}")
+            print(f"{gesture.value:22s} {s.label:56s} {m[0]:7.1f} {m[1]:7.1f} {m[3]:6.0f} {osh}")
         print()
     t_stream, p_stream = measurement_stream(SyntheticSource(Gesture.BOTH_CIRCLE, 0), ref)
     for s in sets:   # warm the numba kernels before timing
@@ -210,9 +232,9 @@ def main(argv: list[str] | None = None) -> None:
     raw_jitter = float(np.mean(raw[:, 2]))
     print("summary over all gestures (mean); jitter = RMS of the lag-aligned residual over all frames")
     raw_still = float(np.mean(raw[:, 0]))
-    print(f"{'filter':46s} {'still':>7s} {'moving':>7s} {'jitter':>7s} {'still÷':>7s} {'jitter÷':>7s} "
+    print(f"{'filter':56s} {'still':>7s} {'moving':>7s} {'jitter':>7s} {'still÷':>7s} {'jitter÷':>7s} "
           f"{'lag':>6s} {'oversh':>7s} {'us/upd':>7s}")
-    print(f"{'':46s} {'mm':>7s} {'mm':>7s} {'mm':>7s} {'raw/x':>7s} {'raw/x':>7s} {'ms':>6s} {'mm':>7s} {'':>7s}")
+    print(f"{'':56s} {'mm':>7s} {'mm':>7s} {'mm':>7s} {'raw/x':>7s} {'raw/x':>7s} {'ms':>6s} {'mm':>7s} {'':>7s}")
     summary = {}
     for s in sets:
         a = np.array(stats[s.label])
@@ -221,7 +243,7 @@ def main(argv: list[str] | None = None) -> None:
         summary[s.label] = (float(np.mean(a[:, 0])), float(np.mean(a[:, 1])), float(np.mean(a[:, 2])),
                             float(np.mean(a[:, 3])), osh, cost)
         st, mv, al, lg, os_, c = summary[s.label]
-        print(f"{s.label:46s} {st:7.1f} {mv:7.1f} {al:7.1f} {raw_still / st:6.1f}x {raw_jitter / al:6.1f}x "
+        print(f"{s.label:56s} {st:7.1f} {mv:7.1f} {al:7.1f} {raw_still / st:6.1f}x {raw_jitter / al:6.1f}x "
               f"{lg:6.0f} {os_:7.1f} {c:7.2f}")
     default = next(s for s in sets if s.is_default and s.label != "raw")
     ds, dj, dl = summary[default.label][0], summary[default.label][2], summary[default.label][3]
@@ -252,8 +274,10 @@ def _plot(summary: dict[str, tuple[float, ...]], default_label: str, path: Path)
             v = summary[label]
             fam = label.split()[0]
             star = label == default_label
-            ax.scatter(v[3], v[col], color=colours.get(fam, "grey"), s=140 if star else 40,
-                       marker="*" if star else "o", zorder=3)
+            c = colours.get(fam, "grey")
+            hollow = "no gate" in label or label == "raw"
+            ax.scatter(v[3], v[col], s=140 if star else 40, marker="*" if star else "o", zorder=3,
+                       facecolors="none" if hollow else c, edgecolors=c)
             short = label.replace(" (published default)", " (pub.)").replace(" (paper default)", " (paper)")
             ax.annotate(short, (v[3], v[col]), fontsize=6.5, xytext=(5, 8 if n % 2 else -10),
                         textcoords="offset points")
@@ -262,7 +286,8 @@ def _plot(summary: dict[str, tuple[float, ...]], default_label: str, path: Path)
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
         ax.set_title(f"jitter {name} vs lag (lower-left is better)", fontsize=10)
-    fig.suptitle("Wrist filters on the 7 synthetic gestures (30 Hz, visitor at 2.5 m); star = StabilizerConfig default")
+    fig.suptitle(f"Wrist filters on the {len(Gesture)} synthetic gestures (30 Hz, visitor at 2.5 m); "
+                 "star = StabilizerConfig default, hollow = no outlier gate")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

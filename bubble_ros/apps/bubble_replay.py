@@ -25,6 +25,7 @@ from bubble_ros.io import messages as conv
 from bubble_ros.io.bags import BagReader, BagWriter, canonical_cdr
 from bubble_ros.io.errors import BagError
 from bubble_ros.nodes import qos
+from bubble_ros.paths import data_path
 from bubble_ros_msgs.msg import Skeleton, WandPair
 
 REPO = Path(__file__).resolve().parents[2]
@@ -92,7 +93,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("-o", "--output", help="output bag directory (default: out/<bag name>_replay)")
     parser.add_argument("--scene", default="default", help="scene name or YAML path (default: default)")
     parser.add_argument("--topic", default=qos.SKELETON, help=f"skeleton topic in the bag (default {qos.SKELETON})")
-    parser.add_argument("--params-dir", default=str(REPO / "config"),
+    parser.add_argument("--params-dir", default=str(data_path("config")),
                         help="folder with stabilizer.yaml (default: the package's config/)")
     parser.add_argument("--rrd", help="also write a Rerun recording here")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output bag")

@@ -17,8 +17,9 @@ from bubble_ros.core.effects.base import EFFECT_MODULES
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.params import PAPER_FRAME_DT, check_table2, from_mapping, ranged
 from bubble_ros.core.tools import ToolKind, ToolParams
+from bubble_ros.paths import data_path
 
-SCENES_DIR = Path(__file__).resolve().parents[2] / "config" / "scenes"
+SCENES_DIR = data_path("config", "scenes")
 SCENE_KEYS = ("name", "description", "figure", "tool", "input", "frame_dt", "integrator", "effects")
 
 

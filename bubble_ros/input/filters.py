@@ -1,4 +1,4 @@
-"""Per-3D-point filters behind one interface: the paper's B-spline + FOAW stabiliser, One Euro, Kinect Holt, none.
+"""Per-3D-point filters behind one interface (B-spline + FOAW, One Euro, Kinect Holt, none) and the outlier gate.
 
 Each smoothing filter keeps its state in small float64 arrays updated by one numba kernel per sample
 (constant work: FOAW is bounded by its maximum window), so costs per sample compare fairly.
@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import Enum, IntEnum
 from typing import Protocol
 
 import numpy as np
@@ -59,7 +59,7 @@ def _check(name: str, value: float, lo: float, hi: float, lo_open: bool = False)
 class BSplineFoawParams:
     """Paper stabiliser: FOAW velocity → B-spline control points (lead-compensated) → pulled Euler integral."""
 
-    foaw_noise_m: float = 0.03        # FOAW noise bound d (3D distance of a sample to the fitted line)
+    foaw_noise_m: float = 0.03        # FOAW noise bound d (3D distance of an inner sample to the window line)
     foaw_max_window: int = 12         # longest FOAW window, samples
     spline_u: float = 1.0             # evaluation point in the newest segment (1 = its end)
     velocity_time_s: float = 0.0      # optional low-pass of the FOAW velocity (0 = off)
@@ -119,9 +119,10 @@ def _alpha(dt: float, cutoff: float) -> float:
 @njit(cache=True)
 def _foaw(hist_t: np.ndarray, hist_x: np.ndarray, head: int, count: int, d: float, max_n: int,
           out: np.ndarray, line_now: np.ndarray) -> int:
-    """Best-fit FOAW: longest window (≤ max_n+1 samples) whose samples all lie within d of its LSQ line.
+    """Best-fit FOAW (Janabi-Sharifi et al. 2000): longest window (≤ max_n+1 samples) whose inner samples all
+    lie within d of the line with the window's least-squares slope through the NEWEST sample.
 
-    Writes the slope to `out` and the line's value at the newest sample to `line_now`; returns n.
+    Writes the slope to `out` and the LSQ line's value at the newest sample to `line_now`; returns n.
     """
     size = hist_t.shape[0]
     out[:] = 0.0
@@ -153,9 +154,9 @@ def _foaw(hist_t: np.ndarray, hist_x: np.ndarray, head: int, count: int, d: floa
             slope += (hist_t[i] - t_mean) * (hist_x[i] - x_mean)
         slope /= stt
         ok = True
-        for j in range(m):
+        for j in range(1, m):                     # inner samples vs the line through the newest one
             i = (head - j) % size
-            r = hist_x[i] - x_mean - slope * (hist_t[i] - t_mean)
+            r = hist_x[i] - hist_x[head] - slope * (hist_t[i] - t_new)
             if r[0] * r[0] + r[1] * r[1] + r[2] * r[2] > d2:
                 ok = False
                 break
@@ -390,6 +391,200 @@ class PassThroughFilter:
     @property
     def smoothed(self) -> np.ndarray:
         return self._x.copy()
+
+
+@dataclass(frozen=True)
+class GateParams:
+    """Outlier stage in front of any filter: a constant-velocity Kalman predictor per camera axis.
+
+    Every sample is tested against the prediction (Mahalanobis distance with σ² = predicted variance + R);
+    beyond `reject_at` (trusted) or `suspect_reject_at` (suspect) it is replaced by the prediction and does
+    not update the predictor. Suspect samples (INFERRED, or |wrist − elbow| off the learned forearm by more
+    than `forearm_tolerance_m`) carry an extra `suspect_sigma_m` (bias) per axis and are fused with the
+    prediction (Kalman posterior) instead of passed raw. After `max_rejected` rejections in a row the
+    predictor restarts at the measurement. R follows the Kinect depth model (axial a + b·z², lateral ratio).
+    """
+
+    enabled: bool = True
+    accel_sigma_mps2: float = 3.5       # white-noise acceleration of the hand (process noise)
+    axial_sigma_m: float = 0.0015       # depth σ at zero range
+    axial_sigma_per_m2: float = 0.0015  # depth σ growth with range²
+    lateral_ratio: float = 0.5          # lateral σ ÷ axial σ
+    suspect_sigma_m: float = 0.06       # extra σ of a suspect sample (inferred bias, snaps), per axis
+    reject_at: float = 30.0             # Mahalanobis distance rejecting a trusted sample (teleports only)
+    suspect_reject_at: float = 4.0      # Mahalanobis distance rejecting a suspect sample
+    max_rejected: int = 3               # consecutive rejections before the predictor restarts
+    forearm_tolerance_m: float = 0.04   # |wrist−elbow| off the learned forearm length by more: suspect (0: off)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise InputError(f"enabled must be a bool, got {self.enabled!r}")
+        _check("accel_sigma_mps2", self.accel_sigma_mps2, 0.0, 1e4, lo_open=True)
+        _check("axial_sigma_m", self.axial_sigma_m, 0.0, 1.0, lo_open=True)
+        _check("axial_sigma_per_m2", self.axial_sigma_per_m2, 0.0, 1.0)
+        _check("lateral_ratio", self.lateral_ratio, 0.0, 10.0, lo_open=True)
+        _check("suspect_sigma_m", self.suspect_sigma_m, 0.0, 1.0)
+        _check("reject_at", self.reject_at, 0.0, 1000.0, lo_open=True)
+        _check("suspect_reject_at", self.suspect_reject_at, 0.0, 1000.0, lo_open=True)
+        _check("max_rejected", float(self.max_rejected), 0.0, 1000.0)
+        _check("forearm_tolerance_m", self.forearm_tolerance_m, 0.0, 1.0)
+
+
+class GateVerdict(IntEnum):
+    """What the outlier gate did with one sample."""
+
+    ACCEPTED = 0       # trusted sample passed as is
+    FUSED = 1          # suspect sample replaced by the Kalman posterior (fused with the prediction)
+    REJECTED = 2       # inconsistent with the prediction: replaced by it
+    REACQUIRED = 3     # too many rejections in a row: the predictor restarted at the measurement
+    STARTED = 4        # first sample after construction or reset
+
+
+@njit(cache=True)
+def _gate_start(t: float, z: np.ndarray, var0: np.ndarray, state: np.ndarray, cov: np.ndarray,
+                last_t: np.ndarray, ints: np.ndarray, out: np.ndarray) -> None:
+    ints[0] = 1
+    ints[1] = 0
+    for a in range(3):
+        state[a, 0] = z[a]
+        state[a, 1] = 0.0
+        cov[a, 0, 0] = var0[a]
+        cov[a, 0, 1] = 0.0
+        cov[a, 1, 0] = 0.0
+        cov[a, 1, 1] = 1.0              # (1 m/s)² a priori on the hand speed
+    last_t[0] = t
+    out[:] = z
+
+
+@njit(cache=True)
+def _gate_step(t: float, z: np.ndarray, suspect: bool, state: np.ndarray, cov: np.ndarray, last_t: np.ndarray,
+               ints: np.ndarray, q_acc: float, sa: float, sb: float, lat: float, extra_var: float,
+               reject_at: float, max_rej: int, out: np.ndarray) -> int:
+    """One camera-frame sample through the per-axis constant-velocity Kalman gate; cleaned sample → out."""
+    sig_ax = sa + sb * z[2] * z[2]
+    r = np.empty(3)
+    r[0] = (lat * sig_ax) ** 2
+    r[1] = r[0]
+    r[2] = sig_ax * sig_ax
+    if suspect:
+        r += extra_var
+    if ints[0] == 0:
+        _gate_start(t, z, r, state, cov, last_t, ints, out)
+        return 4
+    dt = t - last_t[0]
+    if dt <= 0.0:
+        out[:] = z
+        return 0
+    q = q_acc * q_acc
+    pred = np.empty(3)
+    s = np.empty(3)
+    d2 = 0.0
+    for a in range(3):                  # predict: x += v dt, P = F P Fᵀ + Q (piecewise-constant accel)
+        p00, p01, p11 = cov[a, 0, 0], cov[a, 0, 1], cov[a, 1, 1]
+        cov[a, 0, 0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt ** 4 / 4.0
+        cov[a, 0, 1] = p01 + dt * p11 + q * dt ** 3 / 2.0
+        cov[a, 1, 0] = cov[a, 0, 1]
+        cov[a, 1, 1] = p11 + q * dt * dt
+        state[a, 0] += dt * state[a, 1]
+        pred[a] = state[a, 0]
+        s[a] = cov[a, 0, 0] + r[a]
+        nu = z[a] - pred[a]
+        d2 += nu * nu / s[a]
+    last_t[0] = t
+    if math.sqrt(d2) > reject_at:
+        ints[1] += 1
+        if ints[1] > max_rej:           # the hand really is there: restart the predictor at the sample
+            _gate_start(t, z, r, state, cov, last_t, ints, out)
+            return 3
+        out[:] = pred
+        return 2
+    ints[1] = 0
+    for a in range(3):                  # Kalman update
+        nu = z[a] - pred[a]
+        k0 = cov[a, 0, 0] / s[a]
+        k1 = cov[a, 0, 1] / s[a]
+        state[a, 0] += k0 * nu
+        state[a, 1] += k1 * nu
+        p00, p01, p11 = cov[a, 0, 0], cov[a, 0, 1], cov[a, 1, 1]
+        cov[a, 0, 0] = (1.0 - k0) * p00
+        cov[a, 0, 1] = (1.0 - k0) * p01
+        cov[a, 1, 0] = cov[a, 0, 1]
+        cov[a, 1, 1] = p11 - k1 * p01
+    if suspect:
+        out[:] = state[:, 0]
+        return 1
+    out[:] = z
+    return 0
+
+
+class InnovationGate:
+    """Rejects samples inconsistent with a constant-velocity prediction, fuses suspect ones (O(1)/sample).
+
+    `update(t_s, position, suspect)` returns (position to filter, GateVerdict): the sample itself, the
+    Kalman posterior (suspect samples) or the prediction (rejected).
+    """
+
+    def __init__(self, params: GateParams | None = None) -> None:
+        self.params = params or GateParams()
+        self._state = np.zeros((3, 2))
+        self._cov = np.zeros((3, 2, 2))
+        self._last_t = np.zeros(1)
+        self._ints = np.zeros(2, np.int64)
+        self._out = np.zeros(3)
+
+    def reset(self) -> None:
+        self._ints[:] = 0
+
+    def update(self, t_s: float, position: np.ndarray, suspect: bool = False) -> tuple[np.ndarray, GateVerdict]:
+        p = self.params
+        v = _gate_step(float(t_s), np.asarray(position, np.float64), bool(suspect), self._state, self._cov,
+                       self._last_t, self._ints, p.accel_sigma_mps2, p.axial_sigma_m, p.axial_sigma_per_m2,
+                       p.lateral_ratio, p.suspect_sigma_m ** 2, p.suspect_reject_at if suspect else p.reject_at,
+                       p.max_rejected, self._out)
+        return self._out.copy(), GateVerdict(v)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """The predictor's velocity estimate (camera frame, m/s)."""
+        return self._state[:, 1].copy()
+
+
+class ForearmCheck:
+    """Learns the forearm length |wrist − elbow| from consistent samples; flags samples off by > tolerance.
+
+    After RELEARN inconsistent samples in a row (longer than any snap) the length is learned afresh, so a
+    lasting change of the tracker's arm model cannot mark every sample suspect.
+    """
+
+    WARMUP = 15          # samples averaged before the check starts
+    RATE = 0.02          # EMA rate of the learned length afterwards
+    RELEARN = 15         # inconsistent samples in a row that restart the learning
+
+    def __init__(self, tolerance_m: float) -> None:
+        self.tolerance_m = tolerance_m
+        self.length_m = 0.0
+        self.count = 0
+        self.misses = 0
+
+    def reset(self) -> None:
+        self.count = 0
+        self.misses = 0
+
+    def consistent(self, wrist: np.ndarray, elbow: np.ndarray) -> bool:
+        """True when the length agrees (or is still being learned); pass TRACKED wrist and elbow only."""
+        if self.tolerance_m <= 0.0:
+            return True
+        d = float(np.linalg.norm(np.asarray(wrist, np.float64) - np.asarray(elbow, np.float64)))
+        if self.count >= self.WARMUP and abs(d - self.length_m) > self.tolerance_m:
+            self.misses += 1
+            if self.misses < self.RELEARN:
+                return False
+            self.count = 0
+        self.misses = 0
+        self.count += 1
+        rate = 1.0 / self.count if self.count <= self.WARMUP else self.RATE
+        self.length_m += rate * (d - self.length_m)
+        return True
 
 
 FilterParams = BSplineFoawParams | OneEuroParams | HoltParams | None

@@ -8,8 +8,8 @@ from enum import Enum
 import numpy as np
 
 from bubble_ros.input.errors import InputError
-from bubble_ros.input.filters import (BSplineFoawParams, FilterMethod, HoltParams, OneEuroParams, PointFilter,
-                                      make_filter)
+from bubble_ros.input.filters import (BSplineFoawParams, FilterMethod, ForearmCheck, GateParams, GateVerdict,
+                                      HoltParams, InnovationGate, OneEuroParams, PointFilter, make_filter)
 from bubble_ros.input.skeleton import SkeletonFrame, TrackingState
 
 __all__ = ["FilterMethod", "RotationInput", "StabilizerConfig", "WandEstimate", "WandStabilizer", "WandState",
@@ -19,7 +19,10 @@ MAX_CLAMP_DT_S = 0.1   # longest interval the speed/acceleration clamps allow fo
 
 # Keys of WandStabilizer.counters (all present from the start, so diagnostics have a fixed layout).
 COUNTER_REASONS = ("nonfinite", "out_of_volume", "stamp_backwards", "stamp_duplicate", "gap_reset",
-                   "not_tracked", "inferred", "missing_joint", "body_switch", "speed_clamped", "accel_clamped")
+                   "not_tracked", "inferred", "missing_joint", "body_switch", "speed_clamped", "accel_clamped",
+                   "forearm_inconsistent", "gate_fused", "gate_rejected", "gate_reacquired")
+_GATE_COUNTERS = {GateVerdict.FUSED: "gate_fused", GateVerdict.REJECTED: "gate_rejected",
+                  GateVerdict.REACQUIRED: "gate_reacquired"}
 
 
 class RotationInput(Enum):
@@ -80,14 +83,17 @@ class StabilizerConfig:
     max_accel_mps2: float = 150.0
     max_gap_s: float = 0.5
     inferred_weight: float = 0.3
-    # One Euro is the default: it dominated the paper's B-spline+FOAW on the jitter-lag plane
-    # (docs/input.md, bench_input). The tuned cutoff/beta differ from the published (1 Hz, 0).
+    # One Euro behind the outlier gate is the default: it dominates the paper's B-spline+FOAW on the
+    # jitter-lag plane (docs/input.md, bench_input). The tuned beta differs from the published (1 Hz, 0).
     method: FilterMethod = FilterMethod.ONE_EURO
     bspline: BSplineFoawParams = field(default_factory=BSplineFoawParams)
-    one_euro: OneEuroParams = field(default_factory=lambda: OneEuroParams(min_cutoff_hz=0.1, beta=5.0))
+    one_euro: OneEuroParams = field(default_factory=lambda: OneEuroParams(min_cutoff_hz=1.0, beta=3.0))
     holt: HoltParams = field(default_factory=HoltParams)
+    gate: GateParams = field(default_factory=GateParams)   # outlier stage in front of every method
     left_joint: str = "wrist_left"
     right_joint: str = "wrist_right"
+    left_elbow_joint: str = "elbow_left"     # for the gate's forearm-length check (skipped if absent)
+    right_elbow_joint: str = "elbow_right"
     rest_left_m: tuple[float, float, float] = (-0.35, -0.3, 1.3)
     rest_right_m: tuple[float, float, float] = (-0.35, 0.3, 1.3)
 
@@ -112,7 +118,8 @@ class StabilizerConfig:
         if not isinstance(self.method, FilterMethod):
             raise InputError(f"method must be a FilterMethod ({', '.join(m.name for m in FilterMethod)}), "
                              f"got {self.method!r}")
-        for name, typ in (("bspline", BSplineFoawParams), ("one_euro", OneEuroParams), ("holt", HoltParams)):
+        for name, typ in (("bspline", BSplineFoawParams), ("one_euro", OneEuroParams), ("holt", HoltParams),
+                          ("gate", GateParams)):
             if not isinstance(getattr(self, name), typ):
                 raise InputError(f"{name} must be a {typ.__name__}")
         if not self.left_joint or not self.right_joint:
@@ -158,6 +165,8 @@ class _Hand:
 
     def __init__(self, config: StabilizerConfig, rest: np.ndarray) -> None:
         self.filter: PointFilter = make_filter(config.method, config.filter_params())
+        self.gate: InnovationGate | None = InnovationGate(config.gate) if config.gate.enabled else None
+        self.forearm = ForearmCheck(config.gate.forearm_tolerance_m)
         self.position = rest.copy()
         self.velocity = np.zeros(3)
         self.raw = rest.copy()
@@ -166,6 +175,9 @@ class _Hand:
 
     def reset(self) -> None:
         self.filter.reset()
+        if self.gate is not None:
+            self.gate.reset()
+        self.forearm.reset()
 
     def held(self) -> WandState:
         self.velocity = np.zeros(3)
@@ -215,8 +227,9 @@ class WandStabilizer:
             self._right.reset()
         self._body_id = frame.body_id
         t_s = (frame.stamp_ns - self._t0_ns) * 1e-9  # type: ignore[operator]
-        left = self._update_hand(self._left, frame, self.config.left_joint, t_s)
-        right = self._update_hand(self._right, frame, self.config.right_joint, t_s)
+        c = self.config
+        left = self._update_hand(self._left, frame, c.left_joint, c.left_elbow_joint, t_s)
+        right = self._update_hand(self._right, frame, c.right_joint, c.right_elbow_joint, t_s)
         return WandEstimate(frame.stamp_ns, frame.body_id, left, right)
 
     def hold(self, stamp_ns: int) -> WandEstimate | None:
@@ -225,7 +238,20 @@ class WandStabilizer:
             return None
         return WandEstimate(int(stamp_ns), self._body_id, self._left.held(), self._right.held())
 
-    def _update_hand(self, hand: _Hand, frame: SkeletonFrame, joint: str, t_s: float) -> WandState:
+    def _forearm_consistent(self, hand: _Hand, frame: SkeletonFrame, elbow: str, p_cam: np.ndarray) -> bool:
+        """Tracked wrist: does |wrist − elbow| match the learned forearm? (True if the elbow is unusable.)"""
+        if not frame.has_joint(elbow):
+            return True
+        j = frame.index(elbow)
+        e = frame.positions[j].astype(np.float64)
+        if int(frame.tracking_state[j]) != TrackingState.TRACKED or not np.all(np.isfinite(e)):
+            return True
+        if hand.forearm.consistent(p_cam, e):
+            return True
+        self.counters["forearm_inconsistent"] += 1
+        return False
+
+    def _update_hand(self, hand: _Hand, frame: SkeletonFrame, joint: str, elbow: str, t_s: float) -> WandState:
         if not frame.has_joint(joint):
             self.counters["missing_joint"] += 1
             return hand.held()
@@ -249,7 +275,15 @@ class WandStabilizer:
         if hand.last_update_s is not None and t_s - hand.last_update_s > self.config.max_gap_s:
             self.counters["gap_reset"] += 1
             hand.reset()
-        pos, vel = hand.filter.update(t_s, p, weight)
+        p_in = p
+        if hand.gate is not None:   # outlier stage: suspect samples far from the prediction are replaced
+            suspect = state == TrackingState.INFERRED or not self._forearm_consistent(hand, frame, elbow, p_cam)
+            p_gated, verdict = hand.gate.update(t_s, p_cam, suspect)
+            if verdict in _GATE_COUNTERS:
+                self.counters[_GATE_COUNTERS[verdict]] += 1
+            if verdict is not GateVerdict.ACCEPTED:   # fused or predicted: the gate already weighed it
+                p_in, weight = self.camera_to_world(p_gated), 1.0
+        pos, vel = hand.filter.update(t_s, p_in, weight)
         hand.raw = p
         hand.smoothed = hand.filter.smoothed
         if hand.last_update_s is not None:

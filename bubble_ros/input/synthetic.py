@@ -21,9 +21,13 @@ class Gesture(Enum):
     UP_DOWN = "up_down"                            # 10e: many sudden up-and-down moves
     LIFT_FROM_BOTTOM = "lift_from_bottom"          # 10f: both hands lifted from the bottom
     SINGLE_WAND_LIFT = "single_wand_lift"          # 11b/14c: one hand lifts a single wand
+    BLOW_AND_CLOSE = "blow_and_close"              # demo: sweep the open loop to inflate, close it, reopen (x3)
 
 
 Offset = Callable[[float], np.ndarray]
+
+BLOW_CYCLES = 3
+CLOSED_WRIST_GAP_M = 0.11   # wrists holding wands meet no closer than ~0.1-0.15 m (tool.closing_distance 0.15)
 
 
 def _min_jerk(tau: float) -> float:
@@ -118,6 +122,16 @@ def _tracks(gesture: Gesture) -> tuple[_Track, _Track]:
         for tr in (left, right):
             tr.min_jerk((0.0, -0.3, 0.2), 1.0).hold(0.5).polyline([(0.0, 0.35, 0.0)], 0.8).hold(1.0)
             tr.min_jerk((0.0, -0.3, 0.2), 1.5).polyline([(0.0, 0.35, 0.0)], 1.2).hold(1.0)
+    elif gesture is Gesture.BLOW_AND_CLOSE:
+        # camera axes: x right, y up, z away from the camera; the visitor faces the camera, so -z is forward
+        inward = 0.5 * (float(_REST_WRIST["right"][0] - _REST_WRIST["left"][0]) - CLOSED_WRIST_GAP_M)
+        for tr, side in ((left, 1.0), (right, -1.0)):
+            for _ in range(BLOW_CYCLES):
+                tr.min_jerk((0.0, 0.0, 0.10), 0.6)                  # draw the open loop back towards the body
+                tr.min_jerk((0.0, 0.08, -0.12), 0.9)                # sweep it forward and up: the film inflates
+                tr.min_jerk((side * inward, 0.10, -0.18), 0.6)      # bring the hands together: the loop closes
+                tr.hold(0.4)                                        # the bubble pinches off and floats away
+                tr.min_jerk((0.0, 0.0, 0.0), 0.7)                   # open again: a new film forms
     elif gesture is Gesture.SINGLE_WAND_LIFT:
         left.min_jerk((0.1, -0.32, 0.3), 1.0).hold(5.5)
         right.min_jerk((-0.05, -0.3, 0.2), 1.0).hold(0.5).min_jerk((-0.2, 0.4, 0.0), 2.0).hold(0.5)

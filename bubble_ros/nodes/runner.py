@@ -11,9 +11,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from bubble_ros.nodes.params import ParameterError
+from bubble_ros.paths import data_path
 
 
-LOCALHOST_PROFILE = Path(__file__).resolve().parents[2] / "config" / "fastdds_localhost.xml"
+LOCALHOST_PROFILE = data_path("config", "fastdds_localhost.xml")
 
 
 def configure_middleware() -> None:
