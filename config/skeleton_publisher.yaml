@@ -9,6 +9,7 @@ skeleton_publisher:
     loop: false                  # true: run all day
     second_visitor: false
     speed: 1.0
+    wait_for_subscribers_s: 3.0  # start a script or bag once someone listens (or after this long)
     exit_when_done: true
     bag_path: ""
     bag_topic: /bubble/skeleton

@@ -77,7 +77,7 @@ def test_bag_drives_the_four_process_graph(node_procs, probe, tmp_path):
     assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
     assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 2, 60), stab.log() + viz.log()
     skel = node_procs("skeleton_publisher", source="bag", bag_path=str(BAG))
-    assert skel.proc.wait(120) == 0, skel.log()
+    assert probe.spin_until(lambda: skel.proc.poll() is not None, 120) and skel.proc.returncode == 0, skel.log()
     # The simulator may lag on a loaded machine: wait until it has stepped up to the last wand stamp.
     probe.spin_until(lambda: False, 1.0)
     last_wand = conv.stamp_to_ns(probe.wands[-1].header.stamp) if probe.wands else 0
@@ -155,11 +155,13 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
     offline = [m for m in BagReader(replayed) if m.topic in ("/bubble/wands", "/bubble/film/mesh")]
 
     sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")])
-    stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")])
+    # No held-wand messages: on a loaded machine a stalled publisher could otherwise trigger them.
+    stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")],
+                      hold_after_s=60.0)
     assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
     assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 1, 60), stab.log()
     skel = node_procs("skeleton_publisher", source="bag", bag_path=str(bag), speed=0.5)
-    assert skel.proc.wait(120) == 0, skel.log()
+    assert probe.spin_until(lambda: skel.proc.poll() is not None, 120) and skel.proc.returncode == 0, skel.log()
     last_stamp = offline[-1].stamp_ns
     probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_stamp, 30)
 

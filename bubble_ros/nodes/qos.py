@@ -1,5 +1,5 @@
 """Topic names and the QoS chosen for each (see README's topic table)."""
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 SKELETON = "/bubble/skeleton"
 SKELETON_TRUTH = "/bubble/skeleton/ground_truth"
@@ -10,8 +10,10 @@ DROPLETS = "/bubble/droplets"
 DIAGNOSTICS = "/diagnostics"
 SCENE = "/bubble/scene"
 
-# Tracking: newest sample matters, a lost one is replaced 33 ms later.
-SKELETON_QOS = qos_profile_sensor_data
+# Tracking: sensor-data QoS (best effort, volatile): a lost sample is replaced 33 ms later. Keep 30 so
+# a burst (a stalled publisher catching up, several bodies per camera frame) is not cut to 5.
+SKELETON_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=30, reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
 # Wands drive the simulation step by step: every message counts.
 WANDS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)

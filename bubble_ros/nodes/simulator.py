@@ -22,6 +22,8 @@ PARAMS = (
     Param("frame_id", "world", "Frame of the published meshes."),
     Param("max_catchup_frames", 25, "Most frames stepped for one wand message; a longer gap jumps the clock.",
           low=1, high=500),
+    Param("threads", 1, "numba threads for the film kernels; 1 avoids oversubscribing a machine shared with the "
+          "other nodes (results are bit-identical for any count).", low=1, high=256),
     Param("diagnostics_every", 10, "Publish per-effect timings every this many wand messages.", low=1, high=10000),
 )
 
@@ -32,6 +34,8 @@ class SimulatorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("simulator", **node_kwargs)
         self.config = declare(self, PARAMS)
+        import numba
+        numba.set_num_threads(min(self.config["threads"], numba.config.NUMBA_NUM_THREADS))
         try:
             scene = load_scene(self.config["scene"])
             self.driver = SimulationDriver(Simulation(scene), self.config["max_catchup_frames"])
@@ -80,7 +84,9 @@ class SimulatorNode(Node):
             skipped_frames=counters.skipped_frames, rejected_backwards=counters.rejected_backwards,
             failures=self.failures, solution_level=float(snap.solution_level),
             volume_m3=float(snap.film_volumes.sum()) if len(snap.film_volumes) else 0.0,
+            substeps=int(self.driver.simulation.substeps),
         )
+        values.update(self.driver.simulation.counters)
         return conv.diagnostics_msg(result.stamp_ns, "bubble_ros/simulator", values)
 
 

@@ -34,6 +34,8 @@ PARAMS = (
     Param("loop", False, "Start the synthetic script or bag again when it ends (a day-long stand-in)."),
     Param("second_visitor", False, "Add a second, farther visitor to the synthetic scene."),
     Param("speed", 1.0, "Playback speed: 1 = real time, 2 = twice as fast (synthetic and bag).", low=0.01, high=100.0),
+    Param("wait_for_subscribers_s", 3.0, "A script or bag starts once a subscriber is matched, or after this long "
+          "(best effort keeps nothing for late joiners).", low=0.0, high=600.0),
     Param("exit_when_done", True, "Exit once a finite source has been published (ignored with loop)."),
     Param("bag_path", "", "Bag directory or .mcap file for source=bag."),
     Param("bag_topic", qos.SKELETON, "Skeleton topic inside the bag."),
@@ -56,6 +58,8 @@ class SkeletonPublisherNode(Node):
         self.published = 0
         self._done = False
         self._queue: Iterator = iter(())
+        self._started = False
+        self._created_ns = self.get_clock().now().nanoseconds
         try:
             self._start()
         except InputError as exc:
@@ -96,8 +100,16 @@ class SkeletonPublisherNode(Node):
         self.pub.publish(conv.skeleton_to_msg(frame, self.config["frame_id"]))
         self.published += 1
 
+    def _waiting_for_subscribers(self) -> bool:
+        """True until a subscriber is matched or the wait is over (then never again)."""
+        if self._started:
+            return False
+        waited = (self.get_clock().now().nanoseconds - self._created_ns) * 1e-9
+        self._started = self.pub.get_subscription_count() > 0 or waited >= self.config["wait_for_subscribers_s"]
+        return not self._started
+
     def _on_synthetic_tick(self) -> None:
-        if self._done:
+        if self._done or self._waiting_for_subscribers():
             return
         sample = next(self._queue, None)
         if sample is None:
@@ -136,7 +148,7 @@ class SkeletonPublisherNode(Node):
         self.get_logger().info(f"replaying {len(self._bag)} skeletons from {path}")
 
     def _on_bag_tick(self) -> None:
-        if self._done:
+        if self._done or self._waiting_for_subscribers():
             return
         now = self.get_clock().now().nanoseconds
         first_stamp = self._bag[0][0]
