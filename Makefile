@@ -25,6 +25,7 @@ test-fast: setup
 	$(PY) -m pytest -q -m "not slow" tests
 
 bench: setup
+	$(PY) -m pip install --quiet -r requirements-bench.txt
 	$(VENV)/bin/bench_film
 	$(VENV)/bin/bench_input
 

@@ -66,7 +66,7 @@ def test_boundary_follows_the_wands():
 
 
 def test_pinch_off_makes_a_closed_bubble_and_a_smaller_film_follows():
-    sim = Simulation(_scene(floor_z=0.3, wind=(0.0, 1.0, 0.0)))   # the wind bulges the film
+    sim = Simulation(_scene(floor_z=0.2, wind=(0.0, 1.0, 0.0)))   # the wind bulges the film
     n_first = sim.model.n_particles
     mid = 0.5 * (LEFT0 + RIGHT0)
     close = lambda t: min(max((t - 0.6) / 0.4, 0.0), 1.0)  # noqa: E731
@@ -236,3 +236,61 @@ def test_solution_control_sequence_of_figure_9():
     assert sim.solution.level == pytest.approx(0.25)
     ratios = np.array(sizes) / sizes[0]
     assert np.allclose(ratios, [1.0, 0.75, 0.5], atol=0.06)
+
+
+def test_initial_thickness_is_physical_and_independent_of_the_resolution():
+    from bubble_ros.core.tools import initial_thickness
+    medians = []
+    for particles in (300, 2400):
+        sim = Simulation(_scene(particles=particles))
+        medians.append(float(np.median(sim.state.thickness)))
+        assert np.all(sim.state.thickness > 0)
+    e0 = initial_thickness(_scene().tool)
+    assert e0 == pytest.approx(0.9375e-6)                 # w_e = 0.03 at the paper's resolution
+    assert medians == pytest.approx([e0, e0], rel=0.02)
+
+
+def test_clamped_substeps_are_counted_and_the_film_stays_finite():
+    base_scene = _scene(wind=(0.0, 1.0, 0.0))
+    scene = dataclasses.replace(base_scene, integrator=dataclasses.replace(base_scene.integrator, max_substeps=2))
+    sim = Simulation(scene)
+    _frames(sim, lambda t: LEFT0 + [0, 0.3 * t, 0], lambda t: RIGHT0 + [0, 0.3 * t, 0], 10)
+    assert sim.substeps == 2 and sim.counters["substeps_clamped"] == 10
+    assert np.all(np.isfinite(sim.state.x)) and np.abs(sim.state.v).max() < 5.0
+    assert sim.time == pytest.approx(0.2)
+
+
+def test_bursting_is_linked_to_collisions_and_droplets_fall_without_film_particles():
+    pytest.importorskip("bubble_ros.core.effects.bursting")
+    effects = {"surface_tension": {"w_E": 12.3, "w_e": 0.03}, "gravity": {}, "collisions": {},
+               "bursting": {"lambda_thi": 30.0}}
+    sim = Simulation(_scene(effects=effects, respawn_delay=5.0))
+    fx = dict(sim.effects)
+    assert fx["bursting"].collision_source is fx["collisions"]
+    sim.step(Control(left=LEFT0, right=RIGHT0))
+    interior = np.setdiff1d(np.arange(sim.model.n_particles), sim.model.boundary)
+    fx["bursting"].ignite(interior[:1], sim.time)                # a poke: the crack runs over the film
+    for _ in range(40):
+        sim.step(Control(left=LEFT0, right=RIGHT0))
+        if sim.model.n_particles == 0:
+            break
+    assert sim.model.n_particles == 0 and sim.counters["compactions"] >= 1
+    z0 = sim.snapshot().droplet_positions[:, 2].copy()
+    assert z0.shape[0] > 0
+    sim.step(Control(left=LEFT0, right=RIGHT0))
+    z1 = sim.snapshot().droplet_positions[:, 2]
+    assert z1.shape[0] > 0 and np.all(z1[: min(len(z1), 50)] < z0[: min(len(z1), 50)])   # still falling
+
+
+def test_compaction_passes_the_old_to_new_index_to_remap():
+    sim = Simulation(_scene())
+    sim.step(Control(left=LEFT0, right=RIGHT0))
+    seen = []
+    effect = dict(sim.effects)["gravity"]
+    effect.remap = lambda index: seen.append(np.asarray(index).copy())
+    interior = np.setdiff1d(np.arange(sim.model.n_particles), sim.model.boundary)[:5]
+    n = sim.model.n_particles
+    sim.state.alive[interior] = False
+    sim.step(Control(left=LEFT0, right=RIGHT0))
+    assert len(seen) == 1 and seen[0].shape == (n,)
+    assert np.all(seen[0][interior] == -1) and np.sum(seen[0] >= 0) == n - 5

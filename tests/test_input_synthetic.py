@@ -111,3 +111,20 @@ def test_bad_arguments_raise(kwargs, message):
     args.update(kwargs)
     with pytest.raises(InputError, match=message):
         SyntheticSource(**args)
+
+
+def test_blow_and_close_meets_the_closing_distance_three_times_and_reopens():
+    src = SyntheticSource(Gesture.BLOW_AND_CLOSE, seed=0)
+    assert src.duration_s <= 12.0
+    t = np.arange(0.0, src.duration_s, 1.0 / 30.0)
+    gap = np.array([np.linalg.norm(np.subtract(*src.truth_wrists(ti))) for ti in t])
+    closed = gap < 0.15                                  # tool.closing_distance
+    assert gap.min() > 0.09                              # wrists holding wands never meet
+    assert int(np.sum(closed[1:] & ~closed[:-1])) == 3   # three separate closings
+    opened = gap > 0.5                                   # tool.reopen_distance: a new film between closings
+    starts = np.flatnonzero(closed[1:] & ~closed[:-1])
+    assert all(opened[a:b].any() for a, b in zip(starts[:-1], starts[1:]))
+    # the loop is swept forward (towards the camera, -z) before each closing: the film inflates
+    z = np.array([src.truth_wrists(ti)[0][2] for ti in t])
+    for s in starts:
+        assert z[s] < z[max(s - 30, 0)] - 0.05

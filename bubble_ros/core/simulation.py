@@ -1,12 +1,15 @@
 """The film simulator: wire update, topology (pinch-off, new films, compaction), geometry, substepped effects.
 
 The step is built from exactly the scene's effects (via build_effect); nothing else here knows which
-effects exist. Integration comes from core.integrate (symplectic_euler, substeps_for).
+effects exist. Integration comes from core.integrate (symplectic_euler, substep_plan). Effects may offer
+`remap(old_to_new)` (called before `rebuild` after a compaction), a module-level `link(effects)` (called
+once after all effects are built) and a `droplets` pool (stepped here when there are no film particles).
 """
 from __future__ import annotations
 
 import dataclasses
 import importlib
+import sys
 import time as _time
 from dataclasses import dataclass
 
@@ -17,7 +20,7 @@ from bubble_ros.core.errors import FilmError
 from bubble_ros.core.geometry import film_volumes, update_thickness, vertex_normals, voronoi_areas
 from bubble_ros.core.model import Control, FilmState, Model, State
 from bubble_ros.core.scene import IntegratorKind, Scene
-from bubble_ros.core.tools import Ring, Rope, SolutionControl, film_arrays, make_wire, slerp_on_loop
+from bubble_ros.core.tools import WATER_DENSITY, Ring, Rope, SolutionControl, film_arrays, make_wire, slerp_on_loop
 from bubble_ros.core.topology import append_film, compact, empty_model_state
 
 
@@ -70,7 +73,7 @@ class Simulation:
         self.model, self.state = empty_model_state()
         self.timings: dict[str, float] = {}
         self.counters: dict[str, int] = {"bubbles": 0, "films": 0, "compactions": 0, "spawn_failures": 0,
-                                         "bubbles_removed": 0}
+                                         "bubbles_removed": 0, "substeps_clamped": 0}
         self.substeps = 0
         self._last_film_end = -np.inf
         self._boundary_target = np.zeros((0, 3))
@@ -83,6 +86,7 @@ class Simulation:
             except ModuleNotFoundError as exc:
                 raise FilmError(f"effect {name!r} is listed by scene {scene.name!r} but its module is "
                                 f"missing: {exc}") from None
+        self._link_effects()
         self._forces = np.zeros((self.model.n_particles, 3))
         self._implicit = scene.integrator.method is IntegratorKind.IMPLICIT
         if self._implicit and not any(hasattr(e, "jacobian") for _, e in self.effects):
@@ -165,22 +169,46 @@ class Simulation:
                 "droplet_velocities": np.concatenate(vs).astype(np.float32),
                 "droplet_radii": np.concatenate(rs).astype(np.float32)}
 
+    def _link_effects(self) -> None:
+        """Call each effect module's `link(effects)` once (e.g. bursting reads the collisions' impacts)."""
+        by_name = dict(self.effects)
+        linked: set[str] = set()
+        for _, effect in self.effects:
+            module = sys.modules.get(type(effect).__module__)
+            link = getattr(module, "link", None)
+            if callable(link) and module.__name__ not in linked:
+                linked.add(module.__name__)
+                link(by_name)
+
     # ------------------------------------------------------------------ frame stages
+    def _step_droplets(self, dt: float) -> None:
+        """Advance the droplet pools of the effects directly (their apply is not called without particles)."""
+        for _, effect in self.effects:
+            pool = getattr(effect, "droplets", None)
+            if pool is not None and hasattr(pool, "step"):
+                pool.step(dt)
+
     def _substeps(self, ctl: Control, dt: float, timings: dict[str, float]) -> None:
         model, state = self.model, self.state
         if model.n_particles == 0:
             self.substeps = 0
+            self._step_droplets(dt)
             return
         spec = self.scene.integrator
         if self._implicit:
-            n = spec.implicit_substeps
+            n = max(spec.implicit_substeps, 1)
+            h = dt / n
         else:
             omega_sq = float(sum(e.omega_sq_bound(model, state) for _, e in self.effects))
             damping = float(max((e.damping_rate(model, state) for _, e in self.effects), default=0.0))
-            n = int(self._integrate.substeps_for(dt, omega_sq, damping, spec.safety, spec.max_substeps))
-        n = max(n, 1)
+            plan = self._integrate.substep_plan(dt, omega_sq, damping, spec.safety, spec.max_substeps)
+            n, h = max(int(plan.n), 1), float(plan.h)
+            if plan.clamped:
+                # The bound asks for more than max_substeps: keep the stable step and let the film's
+                # dynamics lag this frame (n*h < dt of film time; the wire still reaches its target).
+                self.counters["substeps_clamped"] += 1
+                h = min(h, self._integrate.max_stable_step(omega_sq, damping, spec.safety))
         self.substeps = n
-        h = dt / n
         f = self._forces
         jac = next((e for _, e in self.effects if hasattr(e, "jacobian")), None) if self._implicit else None
         b = model.boundary
@@ -223,10 +251,13 @@ class Simulation:
     def _next_generation(self) -> int:
         return int(self.model.generation) + 1
 
-    def _set(self, model: Model, state: State) -> None:
+    def _set(self, model: Model, state: State, old_to_new: np.ndarray | None = None) -> None:
+        """Install a new Model/State; `old_to_new` (from compact, -1 dropped) goes to each effect's remap first."""
         self.model, self.state = model, state
         self._forces = np.zeros((model.n_particles, 3))
         for _, effect in self.effects:
+            if old_to_new is not None and hasattr(effect, "remap"):
+                effect.remap(old_to_new)
             effect.rebuild(model)
 
     def _topology(self) -> None:
@@ -234,15 +265,23 @@ class Simulation:
         if k is not None and self._should_pinch(k):
             self._pinch_off(k)
         self._mark_lost_bubbles()
+        b = self.model.boundary
+        if b.shape[0] and not self._film_on_tool():          # a burst film left only its wire particles
+            self.state.alive[b] = False
         if not np.all(self.state.alive):
-            had_film = self.attached_film() is not None
-            model, state = compact(self.model, self.state, self._next_generation())[:2]
+            had_film = b.shape[0] > 0
+            model, state, index = compact(self.model, self.state, self._next_generation())
             self.counters["compactions"] += 1
-            self._set(model, state)
-            if had_film and self.attached_film() is None:      # the film on the tool burst
+            self._set(model, state, index)
+            if had_film and not self._film_on_tool():          # the film on the tool burst
                 self._last_film_end = self.state.time
-        if self.attached_film() is None and self._can_spawn():
+        if not self._film_on_tool() and self._can_spawn():
             self._spawn_film()
+
+    def _film_on_tool(self) -> bool:
+        """Whether a film (attached, or still bursting) holds the wire: its wire particles have triangles."""
+        b = self.model.boundary
+        return bool(b.shape[0]) and bool(np.any(np.diff(self.model.vt_ptr)[b] > 0))
 
     def _should_pinch(self, k: int) -> bool:
         if self.state.film_age[k] < self.tool.min_film_age:
@@ -289,10 +328,10 @@ class Simulation:
         self.tool = dataclasses.replace(self.tool, left0=tuple(ctl.left.tolist()),
                                         right0=tuple(ctl.right.tolist()))
         self.wire = make_wire(self.tool)
-        generation = self.model.generation
+        generation, n_old = self.model.generation, self.model.n_particles
         model, state = empty_model_state()
         state.time = self.state.time
-        self.model, self.state = dataclasses.replace(model, generation=generation), state
+        self._set(dataclasses.replace(model, generation=generation), state, np.full(n_old, -1, np.int64))
         self._spawn_film()
 
     def _pinch_off(self, k: int) -> None:
@@ -311,11 +350,20 @@ class Simulation:
         inv_mass[a:e] = 1.0 / model.mass[a:e]
         seam = np.zeros(model.n_particles, bool)
         seam[b[: half + 1]] = True
+        seam_thickness = state.thickness.copy()        # thickness the seam had on the wire (pair mean)
+        seam_thickness[keep_side] = 0.5 * (state.thickness[keep_side] + state.thickness[drop_side])
         unzipped = dataclasses.replace(model, inv_mass=inv_mass, boundary=np.zeros(0, np.int32),
                                        boundary_wire=np.zeros(0))
         new_model, new_state, index = compact(unzipped, state, self._next_generation(), remap=remap)
+        lonely = np.diff(new_model.vt_ptr) == 0      # zipping can leave a vertex without triangles: drop it
+        if lonely.any():
+            new_state.alive[lonely] = False
+            new_model, new_state, second = compact(new_model, new_state, self._next_generation())
+            index = np.where(index >= 0, second[np.maximum(index, 0)], -1)
+        seam_old = np.flatnonzero(seam & (index >= 0))
+        seam_idx = index[seam_old]
         seam_new = np.zeros(new_model.n_particles, bool)
-        seam_new[index[np.flatnonzero(seam)]] = True
+        seam_new[seam_idx] = True
         touch = seam_new[new_model.spring_i] | seam_new[new_model.spring_j]
         x = new_state.x
         si, sj = new_model.spring_i[touch], new_model.spring_j[touch]
@@ -326,12 +374,32 @@ class Simulation:
             mine = new_model.film_of_vertex[new_model.triangles[:, 0]] == k
             new_model.triangles[mine] = new_model.triangles[mine][:, [0, 2, 1]]
             vol = -vol
+        band = np.zeros(new_model.n_particles, bool)      # the seam and its one ring: the zipped triangles
+        band[si] = band[sj] = True
+        before = np.zeros(new_model.n_particles)
+        np.maximum.at(before, index[index >= 0], seam_thickness[index >= 0])
+        band_idx = np.flatnonzero(band)
+        self._fill_seam(new_model, new_state, band_idx, before[band_idx])
         new_state.film_state[k] = FilmState.BUBBLE
         new_state.film_volume0[k] = vol
         self.solution.use_for_bubble()
         self.counters["bubbles"] += 1
         self._last_film_end = state.time
-        self._set(new_model, new_state)
+        self._set(new_model, new_state, index)
+
+    @staticmethod
+    def _fill_seam(model: Model, state: State, seam: np.ndarray, thickness: np.ndarray) -> None:
+        """Seam particles keep the liquid of the vertices merged into them; the zipped band is topped up
+        from the wire's Plateau border to the thickness it had before pinch-off (its triangles are stretched)."""
+        area = voronoi_areas(state.x, model.triangles, model.vt_ptr, model.vt_tri)
+        water = np.maximum(state.water[seam], thickness * area[seam])
+        extra = water - state.water[seam]
+        state.water[seam] = water
+        model.mass[seam] += WATER_DENSITY * extra
+        free = model.inv_mass[seam] > 0.0
+        model.inv_mass[seam[free]] = 1.0 / model.mass[seam[free]]
+        state.area = area
+        update_thickness(state.water, area, state.thickness)
 
     def _mark_lost_bubbles(self) -> None:
         """Bubbles that touch the floor, and the oldest beyond max_bubbles, are removed."""

@@ -23,6 +23,11 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 SETTLE_FRAMES = 100          # rope frames run at rest before the first film is meshed
 MESH_COUNT_ITERATIONS = 6    # spacing refinements so a film gets its target particle count (within 3%)
 WATER_DENSITY = 1000.0
+WATER_UNIT_M3 = 1e-9         # the paper's area weight w_e is read as mm^3 of liquid per particle
+# Liquid per particle at the paper's own resolution (a 0.5 m-radius disc of ~24.6k particles, 5.8 mm spacing):
+# each particle there covers this area, so w_e = 0.03 mm^3 is a 0.94 um film. Dividing by this fixed
+# reference (not by the particle's own area) makes the initial thickness independent of the mesh resolution.
+PAPER_PARTICLE_AREA_M2 = 3.2e-5
 
 
 class ToolKind(Enum):
@@ -52,9 +57,11 @@ class ToolParams:
     ring_follow_speed: float = ranged(0.2, 0.0, 50.0)     # ring turns towards its motion above this speed, m/s
     ring_turn_rate: float = ranged(4.0, 0.0, 1000.0)      # 1/s
     thickness0: float = ranged(1e-6, 1e-8, 1e-4)          # initial film thickness, m (when w_e is null)
-    w_e: float | None = None                              # paper area weight: mm^3 of liquid per particle, [0.02, 0.05]
-    closing_distance: float = ranged(0.08, 0.0, 2.0)      # two-wand: tips closer than this pinch the film off, m
-    reopen_distance: float = ranged(0.3, 0.0, 5.0)        # two-wand: tips farther than this get a new film, m
+    w_e: float | None = None                              # paper area weight [0.02, 0.05]: initial_thickness()
+    closing_distance: float = ranged(0.15, 0.0, 2.0)      # two-wand: tips closer than this pinch the film off, m
+    # (0.15 m: two wrists holding wands cannot meet closer than ~0.1-0.15 m)
+    reopen_distance: float = ranged(0.5, 0.0, 5.0)        # two-wand: tips farther than this get a new film, m
+    # (the loop must be nearly open: a film meshed on a half-open loop is stretched thin as it opens)
     flick_speed: float = ranged(2.5, 0.05, 100.0)         # ring: speed through its own plane that pinches off, m/s
     ring_pinch_depth: float = ranged(2.0, 0.1, 100.0)     # ring: pinch off once the bag is this many radii deep
     min_film_age: float = ranged(0.5, 0.0, 100.0)         # a film must live this long before it can pinch off, s
@@ -447,6 +454,18 @@ class FilmArrays:
     boundary_wire: np.ndarray
 
 
+def initial_thickness(params: ToolParams) -> float:
+    """Initial film thickness e0 (m), independent of the mesh resolution.
+
+    With the paper's area weight w_e (mm^3 of liquid per particle at the paper's resolution),
+    e0 = w_e * 1 mm^3 / PAPER_PARTICLE_AREA_M2 (w_e 0.02 / 0.03 / 0.05 -> 0.63 / 0.94 / 1.56 um);
+    with w_e null, `thickness0`.
+    """
+    if params.w_e is None:
+        return float(params.thickness0)
+    return float(params.w_e) * WATER_UNIT_M3 / PAPER_PARTICLE_AREA_M2
+
+
 def film_arrays(wire: np.ndarray, params: ToolParams, level: float) -> FilmArrays:
     """Film at solution level in (0,1]: particles = level x params.particles, rest lengths x sqrt(level).
 
@@ -462,7 +481,9 @@ def film_arrays(wire: np.ndarray, params: ToolParams, level: float) -> FilmArray
     vt_ptr, vt_tri = vertex_triangle_csr(n, mesh.triangles)
     area = voronoi_areas(mesh.x, mesh.triangles, vt_ptr, vt_tri)
     area = np.maximum(area, 1e-3 * float(area.mean()))
-    water = params.thickness0 * area if params.w_e is None else np.full(n, params.w_e * 1e-9)
+    # liquid_i = e0 x rest area of particle i (level x its meshed area, the rest lengths being sqrt(level) x):
+    # a film from less solution starts stretched, level x e0 thick, with the same liquid per particle
+    water = initial_thickness(params) * level * area
     mass = WATER_DENSITY * water
     inv_mass = 1.0 / mass
     nb = mesh.n_boundary
@@ -478,7 +499,8 @@ def build_film_model(wire: np.ndarray, params: ToolParams, level: float = 1.0,
     n = f.x.shape[0]
     model = make_model(generation, f.triangles, f.spring_i, f.spring_j, f.rest_length, f.mass, f.inv_mass,
                        f.boundary, f.boundary_wire, np.zeros(n, np.int32), 1)
-    state = State(x=f.x.copy(), v=np.zeros((n, 3)), water=f.water.copy(), thickness=np.full(n, params.thickness0),
+    state = State(x=f.x.copy(), v=np.zeros((n, 3)), water=f.water.copy(),
+                  thickness=np.full(n, initial_thickness(params)),
                   air=np.zeros((n, 3)), alive=np.ones(n, bool), film_state=np.array([FilmState.ATTACHED], np.uint8),
                   film_age=np.zeros(1), film_volume0=np.zeros(1))
     return model, state

@@ -61,6 +61,19 @@ class _Track:
                               lambda t, a=a, b=b, t0=t0: a + (b - a) * _min_jerk((t - t0) / duration)))
         return self
 
+    def sweep_and_close(self, target: tuple[float, float, float], inward: float, duration: float,
+                        closing: float) -> "_Track":
+        """Min-jerk sweep to target over duration; x also moves by `inward` (min-jerk) during the last `closing` s."""
+        a, b, t0 = self.end_point().copy(), np.asarray(target, float), self.end_s
+        start = duration - closing
+
+        def f(t: float, a=a, b=b, t0=t0) -> np.ndarray:
+            p = a + (b - a) * _min_jerk((t - t0) / duration)
+            p[0] += inward * _min_jerk((t - t0 - start) / closing)
+            return p
+        self.segments.append((t0, t0 + duration, f))
+        return self
+
     def polyline(self, points: list[tuple[float, float, float]], speed: float, sudden: bool = True) -> "_Track":
         """Constant-speed straight strokes through points; each corner is a sudden redirection."""
         for q in points:
@@ -128,8 +141,8 @@ def _tracks(gesture: Gesture) -> tuple[_Track, _Track]:
         for tr, side in ((left, 1.0), (right, -1.0)):
             for _ in range(BLOW_CYCLES):
                 tr.min_jerk((0.0, 0.0, 0.10), 0.6)                  # draw the open loop back towards the body
-                tr.min_jerk((0.0, 0.08, -0.12), 0.9)                # sweep it forward and up: the film inflates
-                tr.min_jerk((side * inward, 0.10, -0.18), 0.6)      # bring the hands together: the loop closes
+                # sweep forward and up (the film inflates) and, over the last 0.5 s, bring the hands together
+                tr.sweep_and_close((0.0, 0.10, -0.18), side * inward, 1.3, 0.5)
                 tr.hold(0.4)                                        # the bubble pinches off and floats away
                 tr.min_jerk((0.0, 0.0, 0.0), 0.7)                   # open again: a new film forms
     elif gesture is Gesture.SINGLE_WAND_LIFT:

@@ -3,13 +3,14 @@
 name: default
 description: 'Museum demo: two-wand rope loop, ~3k particles, every paper effect on.'
 tool: {kind: two_wand, particles: 3000, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03}
-input: {source: straight, seed: 0, duration_s: 12.0}
+input: {source: blow_and_close, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.5, max_substeps: 4096}
 effects:
   surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07}
   gravity: {}
   air_drag: {rate: 5.0}
+  air_inflow: {h_wire: 0.6, area_wm: 0.5, gain: 1.0}   # bursting is on (effects.md: gain > 0.3 needs it)
   air_transfer: {lambda_air: 0.6, h_wire: 0.6, area_wm: 0.5}
   air_pressure: {form: paper}
   drainage: {sticky: 25.0}

@@ -13,4 +13,6 @@ effects:
   gravity: {}
   air_drag: {rate: 5.0}
   air_inflow: {h_wire: 0.6, area_wm: 0.5}
-  air_pressure: {form: physical, gamma: 0.03}
+  # 1 kPa instead of 101 kPa: the gas is softer (~55 instead of ~5500 substeps for a 0.1 m bubble) while the
+  # pressure excess at pinch-off stays 4*gamma/R0 (docs/effects.md, air_pressure)
+  air_pressure: {form: physical, gamma: 0.03, atmospheric_pressure: 1000.0}
