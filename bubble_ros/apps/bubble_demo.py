@@ -16,8 +16,8 @@ from bubble_ros.nodes.runner import configure_middleware
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scene", default="default", help="scene name or YAML path (default: default)")
-    parser.add_argument("--gesture", default="straight", help="synthetic gesture (default: straight)")
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--gesture", default=None, help="synthetic gesture (default: the scene's input gesture)")
+    parser.add_argument("--seed", type=int, default=None, help="noise seed (default: the scene's)")
     parser.add_argument("--duration", type=float, default=0.0, help="seconds of input (0 = the gesture's length)")
     parser.add_argument("--speed", type=float, default=1.0, help="input speed factor (1 = real time)")
     parser.add_argument("--rrd", default="out/demo.rrd", help="Rerun recording to write (default: out/demo.rrd)")
@@ -32,6 +32,18 @@ def main(argv: list[str] | None = None) -> int:
     from bubble_ros.nodes.stabilizer import StabilizerNode
     from bubble_ros.nodes.visualizer import VisualizerNode
 
+    from bubble_ros.core.errors import FilmError
+    from bubble_ros.core.scene import InputSource, load_scene
+
+    try:
+        scene = load_scene(args.scene)
+    except FilmError as exc:
+        print(f"error: {exc}")
+        return 2
+    if args.gesture is None:
+        args.gesture = "straight" if scene.input.source is InputSource.BAG else scene.input.source.value
+    if args.seed is None:
+        args.seed = scene.input.seed
     rrd = Path(args.rrd)
     rrd.parent.mkdir(parents=True, exist_ok=True)
     if rrd.exists():
@@ -49,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         stabilizer = StabilizerNode()
         simulator = SimulatorNode(parameter_overrides=p(scene=args.scene))
         visualizer = VisualizerNode(parameter_overrides=p(
-            output="save_and_connect" if args.spawn else "save", rrd_path=str(rrd)))
+            output="save_and_connect" if args.spawn else "save", rrd_path=str(rrd), film_interval_s=0.04))
         nodes = [skeleton, stabilizer, simulator, visualizer]
         executor = SingleThreadedExecutor()
         for node in nodes:

@@ -22,7 +22,7 @@ PARAMS = (
     Param("url", "rerun+http://127.0.0.1:9876/proxy", "Viewer address for output=connect."),
     Param("colour_mode", ColourMode.INTERFERENCE.value, "Film colouring.", choices=[m.value for m in ColourMode]),
     Param("film_every_n", 1, "Log every n-th film frame (decimation for day-long runs).", low=1, high=1000),
-    Param("film_interval_s", 0.1, "And at most one film frame per this much stamp time.", low=0.0, high=60.0),
+    Param("film_interval_s", 0.5, "And at most one film frame per this much stamp time (0 = every frame).", low=0.0, high=60.0),
     Param("log_skeleton", True, "Log the raw skeleton joints and bones."),
 )
 
