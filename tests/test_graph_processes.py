@@ -196,3 +196,68 @@ def test_killed_recorder_keeps_all_but_the_last_second(node_procs, probe, tmp_pa
     assert killed_at_ns - newest <= 1_000_000_000 + 200_000_000, f"lost {(killed_at_ns - newest) / 1e9:.2f} s"
     for m in messages[:5]:
         reader.deserialize(m)  # decodes as the recorded type
+
+
+def test_markers_source_bridges_a_published_marker_array(node_procs, probe):
+    """skeleton_publisher source=markers turns Azure Kinect body-tracking MarkerArrays into Skeletons."""
+    from builtin_interfaces.msg import Time
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from bubble_ros.nodes import qos
+    from bubble_ros_msgs.msg import Skeleton
+
+    skeletons: list = []
+    probe.node.create_subscription(Skeleton, qos.SKELETON, skeletons.append, qos.SKELETON_QOS)
+    pub = probe.node.create_publisher(MarkerArray, "/body_tracking_data", 10)
+    skel = node_procs("skeleton_publisher", source="markers")
+    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 60), skel.log()
+    for k in range(10):
+        array = MarkerArray()
+        for joint, (x, y, z) in ((7, (0.3, -0.2, 2.1)), (14, (-0.3, -0.25, 2.2)), (0, (0.0, 0.1, 2.5))):
+            m = Marker()
+            m.header.stamp = Time(sec=5, nanosec=k * 33_000_000)
+            m.id = 300 + joint  # body 3
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
+            array.markers.append(m)
+        pub.publish(array)
+        probe.spin_until(lambda: False, 0.05)
+    assert probe.spin_until(lambda: len(skeletons) >= 5, 20), skel.log()
+    frame = conv.msg_to_skeleton(skeletons[-1])
+    assert frame.body_id == 3
+    # optical (x right, y down) -> Kinect camera space (x sensor's left, y up)
+    np.testing.assert_allclose(frame.position("wrist_left"), [-0.3, 0.2, 2.1], rtol=1e-6)
+    assert frame.state("wrist_left") == 2 and frame.state("head") == 0
+
+
+def test_simulator_node_runs_every_shipped_scene():
+    """Each scene of config/scenes builds in the simulator node and publishes finite meshes for wand input."""
+    from rclpy.parameter import Parameter
+
+    from bubble_ros.core.scene import available_scenes
+    from bubble_ros.input.stabilizer import StabilizerConfig
+    from bubble_ros.nodes.simulator import SimulatorNode
+    from bubble_ros_msgs.msg import WandPair
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=0)
+    try:
+        rest = StabilizerConfig()
+        for scene in available_scenes():
+            node = SimulatorNode(context=context, parameter_overrides=[Parameter("scene", value=scene)])
+            published = []
+            node.mesh_pub.publish = published.append  # capture instead of sending
+            for k in range(4):
+                msg = WandPair()
+                msg.header.stamp.nanosec = k * 40_000_000
+                for wand, p in ((msg.left, rest.rest_left_m), (msg.right, rest.rest_right_m)):
+                    wand.pose.position.x, wand.pose.position.y = p[0], p[1] + 0.01 * k
+                    wand.pose.position.z = p[2]
+                    wand.tracked = True
+                node.on_wands(msg)
+            assert published, f"scene {scene}: no mesh"
+            positions = conv.read_float32(published[-1].positions, 3)
+            assert positions.size and np.all(np.isfinite(positions)), f"scene {scene}: non-finite film"
+            assert node.failures == 0, f"scene {scene}: rejected frames"
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
