@@ -6,7 +6,8 @@ On a shared, loaded machine set NUMBA_NUM_THREADS=1: oversubscribed numba thread
 10-100x slower in the integration pass (3.3 s instead of ~0.13 s per 9k-particle frame).
 
 Prints one row per scene: particles, substeps per frame (mean / max), ms per frame, clamped frames,
-bubbles, whether the state stayed finite. The wands sway sideways and forward at 0.3 m/s (the ring
+bubbles, the largest particle speed seen (m/s: a blow-up shows here before it turns non-finite),
+whether the state stayed finite. The wands sway sideways and forward at 0.3 m/s (the ring
 scene moves its one wand), so the films stretch and the air effects act.
 """
 from __future__ import annotations
@@ -37,6 +38,7 @@ def survey(name: str, seconds: float) -> dict[str, object]:
     frames = int(round(seconds / scene.frame_dt))
     subs, ms = [], []
     finite, error = True, ""
+    vmax = 0.0
     for _ in range(frames):
         t0 = time.perf_counter()
         try:
@@ -47,24 +49,26 @@ def survey(name: str, seconds: float) -> dict[str, object]:
         ms.append(1e3 * (time.perf_counter() - t0))
         subs.append(sim.substeps)
         finite = finite and bool(np.all(np.isfinite(sim.state.x)))
+        if sim.state.v.shape[0]:
+            vmax = max(vmax, float(np.abs(sim.state.v).max()))
     return {"scene": name, "particles": scene.tool.particles, "n_now": sim.model.n_particles,
             "sub_mean": float(np.mean(subs)) if subs else 0.0, "sub_max": max(subs, default=0),
             "ms": float(np.median(ms[1:])) if len(ms) > 1 else float("nan"),
             "clamped": sim.counters["substeps_clamped"], "bubbles": sim.counters["bubbles"],
-            "finite": finite, "error": error}
+            "finite": finite, "vmax": vmax, "error": error}
 
 
 def main(argv: list[str]) -> int:
     seconds = float(argv[0]) if argv and argv[0].replace(".", "", 1).isdigit() else 3.0
     names = [a for a in argv if not a.replace(".", "", 1).isdigit()] or available_scenes()
     print(f"{'scene':8s} {'particles':>9s} {'now':>6s} {'substeps/frame':>15s} {'ms/frame':>9s} "
-          f"{'clamped':>7s} {'bubbles':>7s} finite", flush=True)
+          f"{'clamped':>7s} {'bubbles':>7s} {'max|v|':>7s} finite", flush=True)
     ok = True
     for name in names:
         r = survey(name, seconds)
         ok = ok and bool(r["finite"])
         print(f"{r['scene']:8s} {r['particles']:9d} {r['n_now']:6d} {r['sub_mean']:8.0f} (max {r['sub_max']:4d})"
-              f" {r['ms']:9.0f} {r['clamped']:7d} {r['bubbles']:7d} {r['finite']} {r['error']}", flush=True)
+              f" {r['ms']:9.0f} {r['clamped']:7d} {r['bubbles']:7d} {r['vmax']:7.2f} {r['finite']} {r['error']}", flush=True)
     return 0 if ok else 1
 
 

@@ -284,3 +284,26 @@ def test_particle_weighting_is_the_papers_per_particle_force():
     assert f[0, 2] == pytest.approx(-0.25 * 2.0 / 1.1, rel=1e-12)      # proj_n air_i itself, newtons
     with pytest.raises(FilmError, match="weighting"):
         air_inflow.build({"weighting": "volume"}, model)
+
+
+def test_transfer_force_is_reused_within_a_frame_only_while_its_inputs_are_unchanged():
+    """Substeps of one frame reuse the force; new air, normals, a dead particle or a burst film recompute it."""
+    model, state, x, dx = _strip()
+    n = model.n_particles
+    state.normal = np.tile([0.0, 0.0, 1.0], (n, 1))
+    state.area = np.full(n, dx * dx)
+    state.air[:] = np.array([0.0, 0.0, 1.0])
+    effect = air_transfer.build({"gain": 2.0, "interval": 1.0}, model)
+    first = _force(effect, model, state, Control(), 0.01)
+    assert np.array_equal(_force(effect, model, state, Control(), 0.01), first)      # reused, same bits
+    fresh = air_transfer.build({"gain": 2.0, "interval": 1.0}, model)
+    state.air[:] = np.array([0.0, 0.0, 2.0])
+    effect.propagate(model, state, Control())                  # a propagation changes the air: recompute
+    state.air[:] = np.array([0.0, 0.0, 2.0])
+    assert np.array_equal(_force(effect, model, state, Control(), 0.01), _force(fresh, model, state, Control(), 0.01))
+    state.normal = np.tile([0.0, 1.0, 0.0], (n, 1))            # next frame: new normals
+    assert np.abs(_force(effect, model, state, Control(), 0.01)[:, 2]).max() == 0.0
+    state.alive[5] = False                                     # a burst particle mid-frame
+    assert np.all(_force(effect, model, state, Control(), 0.01)[5] == 0.0)
+    state.film_state[0] = FilmState.BURSTING                   # only attached films feel the transfer
+    assert np.all(_force(effect, model, state, Control(), 0.01) == 0.0)

@@ -94,7 +94,19 @@ def test_kernels_give_identical_bits_on_one_and_two_threads(film):
                              rest, k, 1e-6, 0.02)
         return np.concatenate([xs, vs, [[rep.iterations, rep.relative_residual, 0.0]]])
 
-    for fn in (springs, area, integrate, implicit):
+    def film_springs():
+        f = np.zeros_like(x)
+        st.film_spring_forces(x, v, model.ring_ptr, model.ring_nbr, rest, np.full(len(x), 1e-6), np.zeros(1),
+                              np.zeros(len(x), np.int32), 12.3, 10.0, 1e-6, f)
+        return f
+
+    def power():
+        from bubble_ros.core.spectral import power_lambda_max, start_vector
+        p = start_vector(len(x))
+        lam = power_lambda_max(x, model.ring_ptr, model.ring_nbr, rest, E, model.inv_mass, p, 6)
+        return np.concatenate([p, [[lam, 0.0, 0.0]]])
+
+    for fn in (springs, area, integrate, implicit, film_springs, power):
         one = with_threads(1, fn)
         two = with_threads(2, fn)
         assert np.all(np.isfinite(one))

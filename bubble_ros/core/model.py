@@ -43,7 +43,7 @@ class Model:
     vt_ptr: np.ndarray             # (N+1,) int32
     vt_tri: np.ndarray             # (nvt,) int32
     mass: np.ndarray               # (N,) float64, kg
-    inv_mass: np.ndarray           # (N,) float64, 0 for particles driven by the wire (kinematic)
+    inv_mass: np.ndarray           # (N,) float64 1/inertia (water, + entrained air with tool.air_mass), 0 = kinematic
     boundary: np.ndarray           # (B,) int32 vertex indices attached to the wire
     boundary_wire: np.ndarray      # (B,) float64 parameter along the wire polyline in [0, 1)
     film_offsets: np.ndarray       # (F+1,) int32

@@ -18,6 +18,7 @@ import numpy as np
 from bubble_ros.core.effects.base import Effect, build_effect
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.geometry import film_volumes, update_thickness, vertex_normals, voronoi_areas
+from bubble_ros.core.inertia import air_loaded_inv_mass
 from bubble_ros.core.model import Control, FilmState, Model, State
 from bubble_ros.core.scene import IntegratorKind, Scene
 from bubble_ros.core.tools import WATER_DENSITY, Ring, Rope, SolutionControl, film_arrays, make_wire, slerp_on_loop
@@ -244,6 +245,8 @@ class Simulation:
         m, s = self.model, self.state
         s.area = voronoi_areas(s.x, m.triangles, m.vt_ptr, m.vt_tri)
         update_thickness(s.water, s.area, s.thickness)
+        if self.tool.air_mass:      # inertia of water + entrained air for this frame's areas (weight unchanged)
+            air_loaded_inv_mass(m.mass, m.inv_mass, s.area, self.tool.air_wavenumber, out=m.inv_mass)
         s.normal = vertex_normals(s.x, m.triangles, m.vt_ptr, m.vt_tri)
         s.film_volume = film_volumes(s.x, m.triangles, m.film_of_vertex, m.n_films)
 

@@ -71,6 +71,8 @@ class ToolParams:
     refill_z: float | None = None                         # both tips below this height refill the solution, m
     max_bubbles: int = ranged(4, 0, 64)                   # oldest free bubble is dropped beyond this
     floor_z: float = ranged(0.0, -100.0, 100.0)           # a bubble touching this height is removed, m
+    air_mass: bool = False                                # add the entrained air to each particle's inertia (core/inertia.py)
+    air_wavenumber: float = ranged(0.0, 0.0, 1e5)         # k of that air, 1/m; 0 = the mesh's shortest wave pi/dx_i
 
 
 # ----------------------------------------------------------------------------------------------- wires

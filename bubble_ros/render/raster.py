@@ -23,11 +23,32 @@ DROPLET_RGB = (170, 200, 255)
 FILM_OPACITY = 0.45  # share of each face's reflected colour that reaches the eye (two faces overlap)
 
 
+class FilmBlend(Enum):
+    """How an interference film's reflected light combines with what lies behind it (both order-free)."""
+
+    ADD = "add"  # light adds up (overlapping folds can saturate to white)
+    SCREEN = "screen"  # each face lets (1 - opacity*colour) through: overlaps brighten but never clip
+
+
 class Shading(Enum):
     """Colour interpolation across a triangle."""
 
     FLAT = "flat"  # one colour per triangle (mean of its vertices)
     GOURAUD = "gouraud"  # vertex colours interpolated
+
+
+@dataclass(frozen=True)
+class Stick:
+    """An opaque straight tube from start to end (world, m), e.g. a wand handle or a floor-grid line.
+
+    shade in [0, 1]: how much the tube darkens towards its silhouette (0 = flat colour, 1 = round look).
+    """
+
+    start: tuple[float, float, float]
+    end: tuple[float, float, float]
+    radius_m: float
+    rgb: tuple[int, int, int]
+    shade: float = 0.6
 
 
 class SnapshotLike(Protocol):
@@ -147,6 +168,43 @@ def _raster_triangles(screen, colour, triangles, near, zbuf, image, additive, op
 
 
 @njit(cache=True)
+def _raster_screen(screen, colour, triangles, near, zbuf, trans, opacity, flat):
+    """Scan-convert film triangles in front of the z-buffer, multiplying trans by (1 - opacity*colour/255)."""
+    height, width = zbuf.shape
+    for t in range(triangles.shape[0]):
+        a, b, c = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        if screen[a, 2] <= near or screen[b, 2] <= near or screen[c, 2] <= near:
+            continue
+        ax, ay, bx, by, cx, cy = screen[a, 0], screen[a, 1], screen[b, 0], screen[b, 1], screen[c, 0], screen[c, 1]
+        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        if abs(area) < 1e-12:
+            continue
+        x0 = max(int(np.floor(min(ax, bx, cx))), 0)
+        x1 = min(int(np.ceil(max(ax, bx, cx))), width - 1)
+        y0 = max(int(np.floor(min(ay, by, cy))), 0)
+        y1 = min(int(np.ceil(max(ay, by, cy))), height - 1)
+        inv_area = 1.0 / area
+        for py in range(y0, y1 + 1):
+            sy = py + 0.5
+            for px in range(x0, x1 + 1):
+                sx = px + 0.5
+                wa = ((bx - sx) * (cy - sy) - (by - sy) * (cx - sx)) * inv_area
+                wb = ((cx - sx) * (ay - sy) - (cy - sy) * (ax - sx)) * inv_area
+                wc = 1.0 - wa - wb
+                if wa < 0.0 or wb < 0.0 or wc < 0.0:
+                    continue
+                inv_z = wa / screen[a, 2] + wb / screen[b, 2] + wc / screen[c, 2]
+                if 1.0 / inv_z >= zbuf[py, px]:
+                    continue
+                for k in range(3):
+                    if flat:
+                        value = (colour[a, k] + colour[b, k] + colour[c, k]) / 3.0
+                    else:
+                        value = wa * colour[a, k] + wb * colour[b, k] + wc * colour[c, k]
+                    trans[py, px, k] *= 1.0 - min(opacity * value / 255.0, 1.0)
+
+
+@njit(cache=True)
 def _raster_discs(screen, radius_px, rgb, near, zbuf, image):
     """Opaque z-tested discs (droplets, wire samples) of the given pixel radii."""
     height, width = zbuf.shape
@@ -171,6 +229,56 @@ def _raster_discs(screen, radius_px, rgb, near, zbuf, image):
                     image[py, px, k] = rgb[k]
 
 
+@njit(cache=True)
+def _raster_tubes(screen, radius_px, radius_m, rgb, shade, near, zbuf, image):
+    """Opaque z-tested sphere impostors (per-pixel depth), darkened towards the rim: dense ones make a tube."""
+    height, width = zbuf.shape
+    for i in range(screen.shape[0]):
+        z = screen[i, 2]
+        if z <= near:
+            continue
+        r = radius_px[i]
+        cx, cy = screen[i, 0], screen[i, 1]
+        x0 = max(int(np.floor(cx - r)), 0)
+        x1 = min(int(np.ceil(cx + r)), width - 1)
+        y0 = max(int(np.floor(cy - r)), 0)
+        y1 = min(int(np.ceil(cy + r)), height - 1)
+        for py in range(y0, y1 + 1):
+            for px in range(x0, x1 + 1):
+                dx = px + 0.5 - cx
+                dy = py + 0.5 - cy
+                rho2 = (dx * dx + dy * dy) / (r * r)
+                if rho2 > 1.0:
+                    continue
+                bulge = np.sqrt(1.0 - rho2)
+                zp = z - radius_m[i] * bulge
+                if zp >= zbuf[py, px]:
+                    continue
+                zbuf[py, px] = zp
+                light = 1.0 - shade[i] * (1.0 - bulge)
+                for k in range(3):
+                    image[py, px, k] = rgb[i, k] * light
+
+
+def _stick_samples(sticks: Sequence[Stick]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Points along every stick (spaced by a quarter of its radius) with their radius (m), colour and shade."""
+    points, radii, colours, shades = [], [], [], []
+    for stick in sticks:
+        start, end = np.asarray(stick.start, np.float64), np.asarray(stick.end, np.float64)
+        if not (np.all(np.isfinite(start)) and np.all(np.isfinite(end)) and stick.radius_m > 0.0):
+            raise RenderError(f"stick needs finite ends and a positive radius, got {stick!r}")
+        count = max(int(np.ceil(np.linalg.norm(end - start) / (0.25 * stick.radius_m))), 1) + 1
+        steps = np.linspace(0.0, 1.0, count)[:, None]
+        points.append(start + steps * (end - start))
+        radii.append(np.full(count, stick.radius_m))
+        colours.append(np.tile(np.asarray(stick.rgb, np.float64), (count, 1)))
+        shades.append(np.full(count, min(max(stick.shade, 0.0), 1.0)))
+    if not points:
+        empty = np.zeros(0)
+        return np.zeros((0, 3)), empty, np.zeros((0, 3)), empty
+    return np.vstack(points), np.concatenate(radii), np.vstack(colours), np.concatenate(shades)
+
+
 def _checked(name: str, array: object, columns: int | None, dtype: type) -> np.ndarray:
     out = np.ascontiguousarray(array, dtype=dtype)
     if columns is None and out.ndim != 1 or columns is not None and (out.ndim != 2 or out.shape[1] != columns):
@@ -193,10 +301,30 @@ def _wire_samples(wire: np.ndarray, spacing_m: float) -> np.ndarray:
     return np.vstack(pieces)
 
 
+def _highlight(camera: Camera, normals: np.ndarray, to_eye: np.ndarray, strength: float) -> np.ndarray:
+    """Per-vertex brightness (0..255*strength) of a soft key light mirrored in the film (two-sided)."""
+    right, true_up, forward = camera.basis()
+    light = -0.45 * right + 0.75 * true_up - 0.5 * forward
+    light /= np.linalg.norm(light)
+    n_dot_v = np.sum(normals * to_eye, axis=1, keepdims=True)
+    mirrored = 2.0 * n_dot_v * normals - to_eye
+    lobe = np.clip(mirrored @ light, 0.0, 1.0)
+    return 255.0 * strength * (lobe ** 24 + 0.15 * lobe ** 4)
+
+
 def render_snapshot(snapshot: SnapshotLike, camera: Camera, width: int, height: int,
                     mode: ColourMode = ColourMode.INTERFERENCE, shading: Shading = Shading.GOURAUD,
-                    value_range: tuple[float, float] | None = None) -> np.ndarray:
-    """Picture uint8 (H,W,3) of the films, wire and droplets of a snapshot on a dark background."""
+                    value_range: tuple[float, float] | None = None, sticks: Sequence[Stick] = (),
+                    background: tuple[int, int, int] | np.ndarray = BACKGROUND_RGB, blend: FilmBlend = FilmBlend.ADD,
+                    film_opacity: float = FILM_OPACITY, highlight: float = 0.0) -> np.ndarray:
+    """Picture uint8 (H,W,3) of the films, wire, droplets (and optional sticks) on a dark background.
+
+    background is an RGB triple or a (H,W,3) picture to draw over. Interference films combine by `blend`
+    with `film_opacity` per face; `highlight` > 0 adds the
+    reflection of a soft key light (upper left of the view) as white on the film, scaled by it.
+    """
+    if not 0.0 <= film_opacity <= 1.0 or not 0.0 <= highlight <= 10.0:
+        raise RenderError(f"film_opacity must be in [0, 1] and highlight in [0, 10], got {film_opacity}, {highlight}")
     if width <= 0 or height <= 0:
         raise RenderError(f"image size must be positive, got {width}x{height}")
     positions = _checked("positions", snapshot.positions, 3, np.float64)
@@ -215,8 +343,17 @@ def render_snapshot(snapshot: SnapshotLike, camera: Camera, width: int, height: 
 
     zbuf = np.full((height, width), np.inf)
     image = np.zeros((height, width, 3))
-    image[:] = BACKGROUND_RGB
+    backdrop = np.asarray(background, dtype=np.float64)
+    if backdrop.shape not in ((3,), (height, width, 3)):
+        raise RenderError(f"background must be an RGB triple or ({height},{width},3), got shape {backdrop.shape}")
+    image[:] = backdrop
     focal = camera.focal_px(height)
+
+    stick_points, stick_radii, stick_rgb, stick_shade = _stick_samples(sticks)
+    if len(stick_points):
+        stick_screen = camera.project(stick_points, width, height)
+        stick_px = np.maximum(stick_radii * focal / np.maximum(stick_screen[:, 2], camera.near), 0.7)
+        _raster_tubes(stick_screen, stick_px, stick_radii, stick_rgb, stick_shade, camera.near, zbuf, image)
 
     wire_points = _wire_samples(wire, spacing_m=0.002)
     if len(wire_points):
@@ -236,8 +373,16 @@ def render_snapshot(snapshot: SnapshotLike, camera: Camera, width: int, height: 
         screen = camera.project(positions, width, height)
         if mode is ColourMode.INTERFERENCE:
             colour = vertex_colours(mode, thickness, air_flow, cos_view).astype(np.float64)
-            _raster_triangles(screen, colour, triangles, camera.near, zbuf, image, True, FILM_OPACITY,
-                              shading is Shading.FLAT)
+            if highlight > 0.0:
+                colour += _highlight(camera, normals, to_eye, highlight)[:, None]
+            if blend is FilmBlend.SCREEN:
+                trans = np.ones_like(image)
+                _raster_screen(screen, colour, triangles, camera.near, zbuf, trans, film_opacity,
+                               shading is Shading.FLAT)
+                image = 255.0 - (255.0 - image) * trans
+            else:
+                _raster_triangles(screen, colour, triangles, camera.near, zbuf, image, True, film_opacity,
+                                  shading is Shading.FLAT)
         else:
             # opaque false colour, two-sided headlight shading so the shape stays readable
             shade = (0.35 + 0.65 * cos_view)[:, None]
@@ -273,7 +418,9 @@ def write_gif(path: str | Path, frames: Sequence[np.ndarray], fps: float) -> Pat
         array = np.asarray(frame)
         if array.dtype != np.uint8 or array.shape != shape or array.ndim != 3 or shape[2] != 3:
             raise RenderError(f"every frame must be uint8 {shape}, got {array.dtype} {array.shape}")
-        images.append(Image.fromarray(array, mode="RGB"))
+        # own palette per frame, no dithering: thin wires stay solid lines instead of dotted ones
+        images.append(Image.fromarray(array, mode="RGB").quantize(256, method=Image.Quantize.MEDIANCUT,
+                                                                  dither=Image.Dither.NONE))
     out = Path(path)
     images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
                    duration=int(round(1000.0 / fps)), loop=0)

@@ -108,6 +108,8 @@ class AirTransferEffect:
         self._area_vec = np.empty((n, 3))
         self._area = np.empty(n)
         self._free = model.inv_mass > 0.0
+        self._force = np.zeros((n, 3))          # the force of this frame, reused by its substeps
+        self._force_key: tuple = ()
 
     def propagate(self, model: Model, state: State, control: Control) -> None:
         """One Algorithm 2 pass: seed the end particles from Eq. 5, then gather one ring (state.air in place)."""
@@ -120,6 +122,7 @@ class AirTransferEffect:
         transfer_air(state.x, state.air, model.ring_ptr, model.ring_nbr, state.alive, p.lambda_air, p.decay,
                      self._next)
         state.air[:] = self._next
+        self._force_key = ()
 
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
         """Advance the transfer clock (propagating once per interval) and add the Eq. 9 transferred-air force."""
@@ -134,9 +137,26 @@ class AirTransferEffect:
         mask = self._free & attached[model.film_of_vertex]
         if not mask.any():
             return
+        if self._force_valid(model, state):   # same air, normals, areas, alive and film states: same force
+            forces += self._force
+            return
         frame_area_vectors(model, state, self._area_vec, self._area)
+        self._force[:] = 0.0
         normal_projection_force(self._area_vec, state.air, state.alive, p.gain,
-                                p.weighting is ForceWeighting.AREA, mask, forces)
+                                p.weighting is ForceWeighting.AREA, mask, self._force)
+        forces += self._force
+        normal, area = getattr(state, "normal", None), getattr(state, "area", None)
+        per_frame = normal is not None and area is not None and normal.shape == (model.n_particles, 3)
+        # x-dependent normals (no per-frame state.normal) are never reused
+        self._force_key = (state, normal, area, state.alive.copy(), state.film_state.copy()) if per_frame else ()
+
+    def _force_valid(self, model: Model, state: State) -> bool:
+        """Whether the stored force was computed from this state's current air, normals, areas and masks."""
+        if not self._force_key or self._force.shape[0] != model.n_particles:
+            return False
+        st, normal, area, alive, film_state = self._force_key
+        return (st is state and state.normal is normal and state.area is area
+                and np.array_equal(state.alive, alive) and np.array_equal(state.film_state, film_state))
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
         return 0.0       # follower load, no stiffness

@@ -267,12 +267,19 @@ class CollisionsEffect:
         np.greater(self.impact, p.lambda_col, out=self.burst_requests)
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
-        """Gershgorin: each pair adds ≤ 2ω²·m_j/(m_i+m_j) < 2ω² per side; obstacles add ω²."""
-        return self.params.contact_omega ** 2 * (4.0 * self.max_contacts + 2.0)
+        """Gershgorin: each pair adds ≤ 2ω²·m_j/(m_i+m_j) < 2ω² per side; obstacles add ω²; all times
+        max_i m_i·inv_mass_i (contacts are sized by the film's mass, the inertia may carry air too)."""
+        return self.params.contact_omega ** 2 * (4.0 * self.max_contacts + 2.0) * inertia_ratio(model)
 
     def damping_rate(self, model: Model, state: State) -> float:
         c = 2.0 * self.params.damping_ratio * self.params.contact_omega
-        return c * (2.0 * self.max_contacts + 1.0)
+        return c * (2.0 * self.max_contacts + 1.0) * inertia_ratio(model)
+
+
+def inertia_ratio(model: Model) -> float:
+    """max_i m_i / inertia_i over free particles: 1 without air mass, < 1 with it (1 if none is free)."""
+    free = model.inv_mass > 0.0
+    return float(np.max(model.mass[free] * model.inv_mass[free])) if np.any(free) else 1.0
 
 
 def build(params: dict, model: Model) -> CollisionsEffect:

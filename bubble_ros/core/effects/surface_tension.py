@@ -9,6 +9,7 @@ e = 1 um, E = 0.068 N/m (Marangoni) / 0.061 N/m (Gibbs), the size of the real fi
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from enum import Enum
 from typing import Any, Mapping
 
 import numpy as np
@@ -17,11 +18,19 @@ from numba import njit, prange
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.integrate import SpringJacobian
 from bubble_ros.core.model import Control, Model, State
+from bubble_ros.core.spectral import power_lambda_max, start_vector
 
 ELASTICITY_UNIT = 0.025       # N/m: E per unit of the paper's dimensionless w_E * s/(s+2)
 SURFACTANT_K = 4.0e-6         # m, the paper's k = 4 um
 WATER_UNIT = 1.0e-9           # m^3 of liquid per unit of the paper's area weight w_e (w_e in mm^3)
 MAX_GEOMETRIC = 1.0e6         # cap of |l - l0|/l in the bound, so a collapsed spring stays finite
+
+
+class BoundMethod(Enum):
+    """How omega_sq_bound estimates λ_max of the springs."""
+
+    GERSHGORIN = "gershgorin"    # row sums: a true upper bound, ~2.7x λ_max on the scene films
+    POWER = "power"              # warm-started power iteration × margin, never above Gershgorin
 
 
 @dataclass(frozen=True)
@@ -33,6 +42,12 @@ class Params:
     kd: float = 1.0e-7                # [0, 1e-4] kg/s damping along springs
     marangoni_lifetime: float = 10.0  # [0, 1e6] s: Marangoni before, Gibbs after
     rest_fraction: float = 1.0        # (0, 1] rest length = fraction * initial length (1 = paper)
+    bound: BoundMethod = BoundMethod.GERSHGORIN
+    power_iterations: int = 8         # [1, 1000] per bound evaluation (warm start from the last vector)
+    power_cold_iterations: int = 48   # [1, 10000] after a topology change (warm start where particles survive)
+    power_margin: float = 1.15        # [1, 10] λ used = margin × Rayleigh estimate (a lower bound of λ_max)
+    power_decay: float = 0.9          # [0, 1] λ used never drops below decay × the last one (a moving top mode)
+    power_floor: float = 3.0          # [1, 1e3] λ used ≥ Gershgorin / floor: at most √floor fewer substeps
 
     def __post_init__(self) -> None:
         _check_range("w_E", self.w_E, 12.0, 13.0)
@@ -40,6 +55,13 @@ class Params:
         _check_range("kd", self.kd, 0.0, 1.0e-4)
         _check_range("marangoni_lifetime", self.marangoni_lifetime, 0.0, 1.0e6)
         _check_range("rest_fraction", self.rest_fraction, 1.0e-3, 1.0)
+        _check_range("power_iterations", self.power_iterations, 1, 1000)
+        _check_range("power_cold_iterations", self.power_cold_iterations, 1, 10000)
+        _check_range("power_margin", self.power_margin, 1.0, 10.0)
+        _check_range("power_decay", self.power_decay, 0.0, 1.0)
+        _check_range("power_floor", self.power_floor, 1.0, 1.0e3)
+        if not isinstance(self.bound, BoundMethod):
+            raise FilmError(f"surface_tension.bound = {self.bound!r} not one of {[b.value for b in BoundMethod]}")
 
 
 def _check_range(name: str, value: float, low: float, high: float) -> None:
@@ -53,8 +75,20 @@ def parse_params(params: Mapping[str, Any]) -> Params:
     unknown = set(params) - known
     if unknown:
         raise FilmError(f"surface_tension: unknown parameter(s) {sorted(unknown)}; known: {sorted(known)}")
-    values: dict[str, float] = {}
+    values: dict[str, Any] = {}
     for key, value in params.items():
+        if key == "bound":
+            try:
+                values[key] = value if isinstance(value, BoundMethod) else BoundMethod(value)
+            except ValueError:
+                raise FilmError(f"surface_tension.bound = {value!r} not one of "
+                                f"{[b.value for b in BoundMethod]}") from None
+            continue
+        if key in ("power_iterations", "power_cold_iterations"):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise FilmError(f"surface_tension.{key} = {value!r} is not an integer")
+            values[key] = value
+            continue
         try:
             values[key] = float(value)
         except (TypeError, ValueError):
@@ -67,7 +101,7 @@ def elasticity(thickness: np.ndarray, age: np.ndarray | float, params: Params) -
     e = np.nan_to_num(np.asarray(thickness, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
     s = np.maximum(e, 0.0) / SURFACTANT_K
     marangoni = 2.0 * params.w_E * s / (s + 2.0)
-    gibbs = 4.0 * params.w_E * s / (s + 2.0) ** 2
+    gibbs = 4.0 * params.w_E * s / ((s + 2.0) * (s + 2.0))
     young = np.asarray(age, dtype=np.float64) < params.marangoni_lifetime
     return ELASTICITY_UNIT * np.where(young, marangoni, gibbs)
 
@@ -77,30 +111,64 @@ def water_per_particle(w_e: float) -> float:
     return w_e * WATER_UNIT
 
 
+@njit(cache=True, inline="always")
+def _ring_force(i, x, v, ring_ptr, ring_nbr, ring_rest, Ei, kd):  # pragma: no cover - numba
+    """Σ_j (E_i (l − l0) + kd (v_j − v_i)·u) u over the one-ring of i (one division per spring)."""
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    xi0 = x[i, 0]
+    xi1 = x[i, 1]
+    xi2 = x[i, 2]
+    vi0 = v[i, 0]
+    vi1 = v[i, 1]
+    vi2 = v[i, 2]
+    for p in range(ring_ptr[i], ring_ptr[i + 1]):
+        j = ring_nbr[p]
+        dx = x[j, 0] - xi0
+        dy = x[j, 1] - xi1
+        dz = x[j, 2] - xi2
+        l2 = dx * dx + dy * dy + dz * dz
+        if l2 <= 0.0:
+            continue
+        length = np.sqrt(l2)
+        inv = 1.0 / length
+        dvu = ((v[j, 0] - vi0) * dx + (v[j, 1] - vi1) * dy + (v[j, 2] - vi2) * dz) * inv
+        c = (Ei * (length - ring_rest[p]) + kd * dvu) * inv
+        fx += c * dx
+        fy += c * dy
+        fz += c * dz
+    return fx, fy, fz
+
+
 @njit(cache=True, parallel=True)
 def spring_forces(x, v, ring_ptr, ring_nbr, ring_rest, E, kd, f):  # pragma: no cover - numba
     """f_i += E_i Σ_j (|x_j−x_i| − l_ij) u_ij + kd Σ_j ((v_j−v_i)·u_ij) u_ij, gathered per vertex."""
-    n = x.shape[0]
-    for i in prange(n):
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        for p in range(ring_ptr[i], ring_ptr[i + 1]):
-            j = ring_nbr[p]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
-            if length <= 0.0:
-                continue
-            ux = dx / length
-            uy = dy / length
-            uz = dz / length
-            dvu = (v[j, 0] - v[i, 0]) * ux + (v[j, 1] - v[i, 1]) * uy + (v[j, 2] - v[i, 2]) * uz
-            coef = E[i] * (length - ring_rest[p]) + kd * dvu
-            fx += coef * ux
-            fy += coef * uy
-            fz += coef * uz
+    for i in prange(x.shape[0]):
+        fx, fy, fz = _ring_force(i, x, v, ring_ptr, ring_nbr, ring_rest, E[i], kd)
+        f[i, 0] += fx
+        f[i, 1] += fy
+        f[i, 2] += fz
+
+
+@njit(cache=True, inline="always")
+def _elasticity_one(e, young, w_E):  # pragma: no cover - numba
+    """Eq. 4 for one particle, the same arithmetic as `elasticity` (non-finite or negative e → 0)."""
+    if not np.isfinite(e):
+        e = 0.0
+    s = max(e, 0.0) / SURFACTANT_K
+    if young:
+        return ELASTICITY_UNIT * (2.0 * w_E * s / (s + 2.0))
+    return ELASTICITY_UNIT * (4.0 * w_E * s / ((s + 2.0) * (s + 2.0)))
+
+
+@njit(cache=True, parallel=True)
+def film_spring_forces(x, v, ring_ptr, ring_nbr, ring_rest, thickness, film_age, film_of_vertex, w_E,
+                       lifetime, kd, f):  # pragma: no cover - numba
+    """spring_forces with E_i = Eq. 4 of thickness_i and its film's age computed in the same pass."""
+    for i in prange(x.shape[0]):
+        Ei = _elasticity_one(thickness[i], film_age[film_of_vertex[i]] < lifetime, w_E)
+        fx, fy, fz = _ring_force(i, x, v, ring_ptr, ring_nbr, ring_rest, Ei, kd)
         f[i, 0] += fx
         f[i, 1] += fy
         f[i, 2] += fz
@@ -151,11 +219,37 @@ class SurfaceTension:
 
     def __init__(self, params: Params, model: Model) -> None:
         self.params = params
+        self._vector = np.zeros((0, 3))     # power-iteration vector (warm start), per particle
+        self._cold = True
+        self._remapped = False
+        self._remapped_once = False
+        self._refresh = 0
+        self._last_used = 0.0
+        self.lambda_estimate = 0.0          # last Rayleigh estimate of λ_max (POWER), rad²/s²
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
-        """Rest lengths (scaled by rest_fraction) for the new topology."""
+        """Rest lengths (scaled by rest_fraction) for the new topology; the power vector is re-seeded."""
         self.ring_rest = np.ascontiguousarray(model.ring_rest * self.params.rest_fraction, dtype=np.float64)
+        n = model.n_particles
+        old = self._vector
+        vector = start_vector(n, seed=int(model.generation))
+        k = min(old.shape[0], n)
+        vector[:k] = old[:k]                # appended films keep the old particles first
+        self._vector = vector
+        self._cold = not (self._remapped and k == n)
+        self._remapped_once = self._remapped and k == n
+        self._remapped = False
+
+    def remap(self, old_to_new: np.ndarray) -> None:
+        """Carry the power vector through a compaction (old index -> new, -1 dropped)."""
+        keep = old_to_new >= 0
+        n = int(old_to_new[keep].max()) + 1 if np.any(keep) else 0
+        vector = np.zeros((n, 3))
+        if self._vector.shape[0] == old_to_new.shape[0]:
+            vector[old_to_new[keep]] = self._vector[keep]
+            self._remapped = True
+        self._vector = vector
 
     def elasticity_of(self, model: Model, state: State) -> np.ndarray:
         """E_i for the current thickness and film ages."""
@@ -163,15 +257,39 @@ class SurfaceTension:
 
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
         """Add spring and damping forces into `forces`."""
-        E = self.elasticity_of(model, state)
-        spring_forces(state.x, state.v, model.ring_ptr, model.ring_nbr, self.ring_rest, E,
-                      self.params.kd, forces)
+        p = self.params
+        film_spring_forces(state.x, state.v, model.ring_ptr, model.ring_nbr, self.ring_rest, state.thickness,
+                           state.film_age, model.film_of_vertex, p.w_E, p.marangoni_lifetime, p.kd, forces)
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
-        """Gershgorin bound of ω² from axial (E_i) and geometric (T/l) spring stiffness."""
+        """ω² of the springs: Gershgorin (axial + geometric), or min(Gershgorin, margin × power estimate)."""
         E = self.elasticity_of(model, state)
-        return float(spring_omega_sq(state.x, model.ring_ptr, model.ring_nbr, self.ring_rest, E,
-                                     model.inv_mass))
+        gershgorin = float(spring_omega_sq(state.x, model.ring_ptr, model.ring_nbr, self.ring_rest, E,
+                                           model.inv_mass))
+        if self.params.bound is BoundMethod.GERSHGORIN or model.n_particles == 0:
+            return gershgorin
+        p = self.params
+        if self._vector.shape[0] != model.n_particles or not np.any(self._vector):
+            self._vector, self._cold = start_vector(model.n_particles, seed=int(model.generation)), True
+        # after a compaction the carried vector is warm but the boundary may have changed (pinch-off)
+        iterations = p.power_cold_iterations if self._cold else p.power_iterations
+        if not self._cold and self._remapped_once:
+            iterations = max(p.power_cold_iterations // 4, p.power_iterations)
+        self._cold = self._remapped_once = False
+        # keep every part of the film in the vector: a top mode that moves (a thick or light patch
+        # travelling with the film) is found again within a few evaluations
+        self._refresh += 1
+        fresh = start_vector(model.n_particles, seed=self._refresh)
+        scale = 0.05 * np.sqrt(np.sum(self._vector * self._vector) / max(np.sum(fresh * fresh), 1e-300))
+        self._vector += scale * fresh
+        self.lambda_estimate = power_lambda_max(state.x, model.ring_ptr, model.ring_nbr, self.ring_rest, E,
+                                                model.inv_mass, self._vector, iterations)
+        if not self.lambda_estimate > 0.0:        # nothing to estimate from: keep the true bound
+            return gershgorin
+        used = max(p.power_margin * self.lambda_estimate, p.power_decay * self._last_used,
+                   gershgorin / p.power_floor)
+        self._last_used = min(gershgorin, used)
+        return self._last_used
 
     def damping_rate(self, model: Model, state: State) -> float:
         """Gershgorin bound of the spring-damping rate (1/s)."""

@@ -1,0 +1,68 @@
+"""Air-loaded inertia: a real film drags the air next to it, so it moves as if heavier (not weightier).
+
+A transverse wave of wavenumber k on a film carries a potential flow decaying as exp(-k|z|) on both
+sides, i.e. 2 rho_air / k of air per unit area (physics-references: sigma_eff = rho e + 2 rho_air / k).
+A lumped particle cannot carry a k-dependent mass, so one k is chosen per particle:
+
+- `wavenumber = 0` (mesh): k_i = pi / dx_i, the shortest wave the mesh holds (dx_i = sqrt(2 A_i / sqrt 3),
+  the hex spacing of its Voronoi area). Those waves set the step bound and get exactly their air; longer
+  waves get less air than real (they stay faster than a real film, slower than in vacuum).
+- `wavenumber = k > 0`: one k for every particle (e.g. j01 / a to get the fundamental of a disc of radius a
+  exactly; shorter waves then carry too much air).
+
+The inertia enters only `Model.inv_mass` (1 / (m_water + m_air)); weights and drag use `Model.mass`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from bubble_ros.core.errors import FilmError
+
+AIR_DENSITY = 1.2                               # kg/m^3
+HEX_SPACING = math.sqrt(2.0 / math.sqrt(3.0))   # dx = HEX_SPACING * sqrt(A) on a hex lattice
+
+
+@njit(cache=True)
+def _air_loaded(mass, inv_mass, area, wavenumber, rho_air, out):  # pragma: no cover - numba
+    """out_i = 1 / (m_i + 2 rho_air A_i / k_i) for free particles (inv_mass > 0), 0 for kinematic ones."""
+    for i in range(mass.shape[0]):
+        if inv_mass[i] == 0.0:
+            out[i] = 0.0
+            continue
+        a = max(area[i], 0.0)
+        if wavenumber > 0.0:
+            air = 2.0 * rho_air * a / wavenumber
+        else:
+            air = 2.0 * rho_air * a * (HEX_SPACING * math.sqrt(a)) / math.pi
+        out[i] = 1.0 / (mass[i] + air)
+
+
+def air_mass(area: np.ndarray, wavenumber: float = 0.0, rho_air: float = AIR_DENSITY) -> np.ndarray:
+    """Entrained air mass per particle, kg (see module docstring for the choice of k)."""
+    _check(wavenumber, rho_air)
+    a = np.maximum(np.asarray(area, dtype=np.float64), 0.0)
+    k = wavenumber if wavenumber > 0.0 else math.pi / (HEX_SPACING * np.sqrt(np.maximum(a, 1e-300)))
+    return 2.0 * rho_air * a / k
+
+
+def air_loaded_inv_mass(mass: np.ndarray, inv_mass: np.ndarray, area: np.ndarray, wavenumber: float = 0.0,
+                        rho_air: float = AIR_DENSITY, out: np.ndarray | None = None) -> np.ndarray:
+    """1 / (m + m_air) per free particle (kinematic ones, inv_mass 0, stay 0); `out` may alias inv_mass."""
+    _check(wavenumber, rho_air)
+    m = np.ascontiguousarray(mass, dtype=np.float64)
+    a = np.ascontiguousarray(area, dtype=np.float64)
+    if a.shape != m.shape or np.asarray(inv_mass).shape != m.shape:
+        raise FilmError(f"air_mass: area {a.shape} and inv_mass must match mass {m.shape}")
+    res = np.empty_like(m) if out is None else out
+    _air_loaded(m, np.ascontiguousarray(inv_mass, dtype=np.float64), a, float(wavenumber), float(rho_air), res)
+    return res
+
+
+def _check(wavenumber: float, rho_air: float) -> None:
+    if not (math.isfinite(wavenumber) and 0.0 <= wavenumber <= 1e5):
+        raise FilmError(f"tool.air_wavenumber = {wavenumber!r} outside [0, 1e5] 1/m (0 = mesh pi/dx)")
+    if not (math.isfinite(rho_air) and 0.0 <= rho_air <= 10.0):
+        raise FilmError(f"air density = {rho_air!r} outside [0, 10] kg/m^3")
