@@ -154,24 +154,33 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
     assert out.returncode == 0, out.stderr
     offline = [m for m in BagReader(replayed) if m.topic in ("/bubble/wands", "/bubble/film/mesh")]
 
-    sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")])
-    # No held-wand messages: on a loaded machine a stalled publisher could otherwise trigger them.
-    stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")],
-                      hold_after_s=60.0)
-    assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
-    assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 1, 60), stab.log()
-    skel = node_procs("skeleton_publisher", source="bag", bag_path=str(bag), speed=0.5)
-    assert probe.spin_until(lambda: skel.proc.poll() is not None, 120) and skel.proc.returncode == 0, skel.log()
-    last_stamp = offline[-1].stamp_ns
-    probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_stamp, 30)
-
-    live = sorted(
-        [(conv.stamp_to_ns(m.header.stamp), 0, _canonical(m, "bubble_ros_msgs/msg/WandPair")) for m in probe.wands]
-        + [(conv.stamp_to_ns(m.header.stamp), 1, _canonical(m, "bubble_ros_msgs/msg/FilmMesh")) for m in probe.meshes])
-    live = [(s, k, d) for s, k, d in live if s <= last_stamp]
     expected = sorted((m.stamp_ns, 0 if m.topic == "/bubble/wands" else 1, m.data) for m in offline)
     n_wands = sum(1 for _, k, _ in expected if k == 0)
-    assert sum(1 for _, k, _ in live if k == 0) == n_wands, "a skeleton was dropped on the way (best-effort QoS)"
+    last_stamp = offline[-1].stamp_ns
+    for attempt in range(2):  # best effort may drop a skeleton on a loaded machine: then run the graph again
+        sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")])
+        # No held-wand messages: on a loaded machine a stalled publisher could otherwise trigger them.
+        stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")],
+                          hold_after_s=60.0)
+        assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
+        assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 1, 60), stab.log()
+        probe.wands.clear()
+        probe.meshes.clear()
+        skel = node_procs("skeleton_publisher", source="bag", bag_path=str(bag), speed=0.5)
+        assert probe.spin_until(lambda: skel.proc.poll() is not None, 120) and skel.proc.returncode == 0, skel.log()
+        probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_stamp, 30)
+        live = sorted(
+            [(conv.stamp_to_ns(m.header.stamp), 0, _canonical(m, "bubble_ros_msgs/msg/WandPair")) for m in probe.wands]
+            + [(conv.stamp_to_ns(m.header.stamp), 1, _canonical(m, "bubble_ros_msgs/msg/FilmMesh"))
+               for m in probe.meshes])
+        live = [(s, k, d) for s, k, d in live if s <= last_stamp]
+        complete = sum(1 for _, k, _ in live if k == 0) == n_wands
+        for proc in (stab, sim):
+            assert proc.stop() == 0, proc.log()
+        if complete:
+            break
+        probe.spin_until(lambda: False, 1.0)
+    assert complete, "a skeleton was dropped on the way in both runs (best-effort QoS)"
     assert [s for s, _, _ in live] == [s for s, _, _ in expected]
     mismatched = [s for (s, _, a), (_, _, b) in zip(live, expected) if a != b]
     assert not mismatched, f"{len(mismatched)} of {len(live)} messages differ, first at {mismatched[0]} ns"

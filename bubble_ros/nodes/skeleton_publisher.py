@@ -59,6 +59,7 @@ class SkeletonPublisherNode(Node):
         self._done = False
         self._queue: Iterator = iter(())
         self._started = False
+        self._matched_ns: int | None = None
         self._created_ns = self.get_clock().now().nanoseconds
         try:
             self._start()
@@ -104,8 +105,13 @@ class SkeletonPublisherNode(Node):
         """True until a subscriber is matched or the wait is over (then never again)."""
         if self._started:
             return False
-        waited = (self.get_clock().now().nanoseconds - self._created_ns) * 1e-9
-        self._started = self.pub.get_subscription_count() > 0 or waited >= self.config["wait_for_subscribers_s"]
+        now = self.get_clock().now().nanoseconds
+        if self._matched_ns is None and self.pub.get_subscription_count() > 0:
+            self._matched_ns = now
+        waited = (now - self._created_ns) * 1e-9
+        # Matching is seen by the writer a moment before the reader takes samples: settle 0.5 s.
+        settled = self._matched_ns is not None and (now - self._matched_ns) * 1e-9 >= 0.5
+        self._started = settled or waited >= self.config["wait_for_subscribers_s"]
         return not self._started
 
     def _on_synthetic_tick(self) -> None:
