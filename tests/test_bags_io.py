@@ -306,8 +306,8 @@ def test_writer_rejects_bad_calls(tmp_path):
 
 
 def test_rclpy_cdr_matches_rosbags():
-    serialization = pytest.importorskip("rclpy.serialization")
-    diagnostic_msgs = pytest.importorskip("diagnostic_msgs.msg")
+    import rclpy.serialization as serialization
+    import diagnostic_msgs.msg as diagnostic_msgs
     msg = diagnostic_msgs.DiagnosticArray()
     msg.header.frame_id = "sim"
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345

@@ -99,8 +99,8 @@ def test_forces_rotate_with_the_film(seed: int) -> None:
 
 
 def test_numba_kernels_match_the_oracle_over_many_substeps() -> None:
-    st_mod = pytest.importorskip("bubble_ros.core.effects.surface_tension")
-    ig_mod = pytest.importorskip("bubble_ros.core.integrate")
+    import bubble_ros.core.effects.surface_tension as st_mod
+    import bubble_ros.core.integrate as ig_mod
     mesh, x, v, E, inv_mass = perturbed_disc(3000, seed=7)
     xo, vo, fo = x.copy(), v.copy(), np.zeros_like(x)
     xn, vn, fn = x.copy(), v.copy(), np.zeros_like(x)
@@ -118,10 +118,10 @@ def test_numba_kernels_match_the_oracle_over_many_substeps() -> None:
 
 
 def test_surface_tension_effect_applies_the_oracle_forces() -> None:
-    st_mod = pytest.importorskip("bubble_ros.core.effects.surface_tension")
+    import bubble_ros.core.effects.surface_tension as st_mod
     from bubble_ros.core.model import Control
 
-    bench = pytest.importorskip("bubble_ros.apps.bench_film")
+    import bubble_ros.apps.bench_film as bench
     p = bench.make_problem(1500, seed=3)
     model, state = bench.disc_model_state(p)
     effect = st_mod.build({}, model)

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("bubble_ros.core.integrate")
+import bubble_ros.core.integrate  # noqa: F401
 
 from bubble_ros.core.effects import base  # noqa: E402
 from bubble_ros.core.errors import FilmError  # noqa: E402
@@ -24,7 +24,7 @@ LEFT0, RIGHT0 = np.array([-0.35, 0.0, 1.3]), np.array([0.35, 0.0, 1.3])
 def _scene(effects=None, wind=(0.0, 0.0, 0.0), **tool):
     tool = {"particles": 300, "w_e": 0.03, **tool}
     if effects is None:
-        pytest.importorskip("bubble_ros.core.effects.surface_tension")
+        import bubble_ros.core.effects.surface_tension  # noqa: F401
         effects = {"surface_tension": {"w_E": 12.3, "w_e": 0.03}, "gravity": {},
                    "air_drag": {"rate": 10.0, "wind": list(wind)}}
     return scene_from_mapping({"name": "test", "tool": tool, "effects": effects})
@@ -261,7 +261,7 @@ def test_clamped_substeps_are_counted_and_the_film_stays_finite():
 
 
 def test_bursting_is_linked_to_collisions_and_droplets_fall_without_film_particles():
-    pytest.importorskip("bubble_ros.core.effects.bursting")
+    import bubble_ros.core.effects.bursting  # noqa: F401
     effects = {"surface_tension": {"w_E": 12.3, "w_e": 0.03}, "gravity": {}, "collisions": {},
                "bursting": {"lambda_thi": 30.0}}
     sim = Simulation(_scene(effects=effects, respawn_delay=5.0))

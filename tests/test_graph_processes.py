@@ -10,8 +10,8 @@ import pytest
 
 from conftest import BIN, REPO, wait_until
 
-rclpy = pytest.importorskip("rclpy")
-conv = pytest.importorskip("bubble_ros.io.messages")
+import rclpy as rclpy
+import bubble_ros.io.messages as conv
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 BAG = REPO / "bags" / "straight"

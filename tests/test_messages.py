@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-conv = pytest.importorskip("bubble_ros.io.messages")
+import bubble_ros.io.messages as conv
 
 
 class NoIter(np.ndarray):
