@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from bubble_ros.core.errors import FilmError
+from bubble_ros.core.geometry import _corner
 from bubble_ros.core.integrate import SpringJacobian
 from bubble_ros.core.model import Control, Model, State
 
@@ -73,19 +74,6 @@ def parse_params(params: Mapping[str, Any]) -> Params:
     return Params(**values)
 
 
-@njit(cache=True, inline="always")
-def _others(tri, t, i):  # pragma: no cover - numba
-    """The two other corners (b, c) of triangle t in cyclic order after vertex i."""
-    a0 = tri[t, 0]
-    a1 = tri[t, 1]
-    a2 = tri[t, 2]
-    if a0 == i:
-        return a1, a2
-    if a1 == i:
-        return a2, a0
-    return a0, a1
-
-
 @njit(cache=True, parallel=True)
 def area_tension_forces(x, triangles, vt_ptr, vt_tri, gamma, f):  # pragma: no cover - numba
     """f_i += -2 gamma grad_i(Area) = -gamma Σ_t n_t x (x_c - x_b), gathered per vertex."""
@@ -95,7 +83,7 @@ def area_tension_forces(x, triangles, vt_ptr, vt_tri, gamma, f):  # pragma: no c
         fy = 0.0
         fz = 0.0
         for q in range(vt_ptr[i], vt_ptr[i + 1]):
-            b, c = _others(triangles, vt_tri[q], i)
+            b, c = _corner(triangles, vt_tri[q], i)
             e1x = x[b, 0] - x[i, 0]
             e1y = x[b, 1] - x[i, 1]
             e1z = x[b, 2] - x[i, 2]
@@ -142,7 +130,7 @@ def area_omega_sq(x, triangles, vt_ptr, vt_tri, gamma, inv_mass):  # pragma: no 
     for i in prange(n):
         s = 0.0
         for q in range(vt_ptr[i], vt_ptr[i + 1]):
-            b, c = _others(triangles, vt_tri[q], i)
+            b, c = _corner(triangles, vt_tri[q], i)
             cot_b = _cot(x[i, 0] - x[b, 0], x[i, 1] - x[b, 1], x[i, 2] - x[b, 2],
                          x[c, 0] - x[b, 0], x[c, 1] - x[b, 1], x[c, 2] - x[b, 2])
             cot_c = _cot(x[i, 0] - x[c, 0], x[i, 1] - x[c, 1], x[i, 2] - x[c, 2],
@@ -158,7 +146,7 @@ def cotangent_ring_stiffness(x, triangles, vt_ptr, vt_tri, ring_ptr, ring_nbr, g
     k = np.zeros(ring_nbr.shape[0])
     for i in prange(ring_ptr.shape[0] - 1):
         for q in range(vt_ptr[i], vt_ptr[i + 1]):
-            b, c = _others(triangles, vt_tri[q], i)
+            b, c = _corner(triangles, vt_tri[q], i)
             cot_c = _cot(x[i, 0] - x[c, 0], x[i, 1] - x[c, 1], x[i, 2] - x[c, 2],
                          x[b, 0] - x[c, 0], x[b, 1] - x[c, 1], x[b, 2] - x[c, 2])
             cot_b = _cot(x[i, 0] - x[b, 0], x[i, 1] - x[b, 1], x[i, 2] - x[b, 2],
