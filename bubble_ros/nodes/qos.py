@@ -10,9 +10,9 @@ DROPLETS = "/bubble/droplets"
 DIAGNOSTICS = "/diagnostics"
 SCENE = "/bubble/scene"
 
-# Tracking: sensor-data QoS (best effort, volatile): a lost sample is replaced 33 ms later. Keep 30 so
+# Tracking: sensor-data QoS (best effort, volatile): a lost sample is replaced 33 ms later. Keep 100 (3 s) so
 # a burst (a stalled publisher catching up, several bodies per camera frame) is not cut to 5.
-SKELETON_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=30, reliability=ReliabilityPolicy.BEST_EFFORT,
+SKELETON_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
 # Wands drive the simulation step by step: every message counts.
 WANDS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,

@@ -28,7 +28,9 @@ class StabilizerNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("stabilizer", **node_kwargs)
         self.config = declare(self, PARAMS)
-        self.stabilizer = WandStabilizer(declare_config(self, StabilizerConfig, (InputError,)))
+        config = declare_config(self, StabilizerConfig, (InputError,))
+        self.stabilizer = WandStabilizer(config)
+        _warm_up(config)
         self.selector = BodySelector(declare_config(self, BodySelectorConfig, (InputError,), prefix="bodies."))
         self.malformed = 0
         self.published = 0
@@ -79,6 +81,19 @@ class StabilizerNode(Node):
                       method=self.stabilizer.config.method.value)
         stamp = self._last_input_ns if self._last_input_ns is not None else self.get_clock().now().nanoseconds
         self.diag_pub.publish(conv.diagnostics_msg(stamp, "bubble_ros/stabilizer", values))
+
+
+def _warm_up(config: StabilizerConfig) -> None:
+    """Run the filter kernels once on a throwaway stabilizer, so their JIT load does not stall the first
+    real skeletons (best effort would drop them)."""
+    import numpy as np
+
+    from bubble_ros.input.skeleton import JOINT_NAMES, make_frame
+
+    scratch = WandStabilizer(config)
+    positions = np.tile(np.array([0.0, 0.0, 2.5], np.float32), (len(JOINT_NAMES), 1))
+    for k in range(3):
+        scratch.update(make_frame(1 + k * 33_000_000, 0, positions))
 
 
 def main(args: list[str] | None = None) -> int:
