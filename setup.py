@@ -23,6 +23,7 @@ CONSOLE_SCRIPTS = [
     "bubble_bag_to_rrd = bubble_ros.viz.from_bag:main_rrd",
     "bench_film = bubble_ros.apps.bench_film:main",
     "bench_input = bubble_ros.apps.bench_input:main",
+    "bench_plausibility = bubble_ros.apps.bench_plausibility:main",
 ]
 
 setup(

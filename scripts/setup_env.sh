@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Create or refresh .venv: pinned wheels, the messages of msg/ built with rosidl, the package editable.
+# Needs cmake, make, a C and a C++ compiler and the Python headers: checked before anything is created.
 # Idempotent: a stamp of the inputs' hashes skips the work when nothing changed (about 0.1 s).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,12 +30,44 @@ pick_python() {
   done
   return 1
 }
-if [ ! -x "$VENV/bin/python" ]; then
+if [ -x "$VENV/bin/python" ]; then
+  PY=$VENV/bin/python
+else
   PY=$(pick_python) || {
     echo "setup: need Python 3.10-3.14 with venv+ensurepip (the Jazzy wheels support those); found none." >&2
     echo "       install one (e.g. apt-get install python3.11-venv) or set PYTHON=/path/to/python3.x" >&2
     exit 1
   }
+fi
+
+# The messages are compiled (cmake + make, C and C++, against Python.h): check for those before creating
+# anything, and name each missing one with the package that provides it.
+check_build_tools() {
+  local missing=() apt=() dnf=() ver inc
+  need() { missing+=("$1"); apt+=("$2"); dnf+=("$3"); }
+  have() { command -v "${1%% *}" >/dev/null 2>&1; }
+  have cmake || need "cmake" cmake cmake
+  have make || need "make" make make
+  if [ -n "${CC:-}" ]; then have "$CC" || need "C compiler CC=$CC" gcc gcc
+  elif ! { have cc || have gcc || have clang; }; then need "C compiler (cc, gcc or clang)" gcc gcc; fi
+  if [ -n "${CXX:-}" ]; then have "$CXX" || need "C++ compiler CXX=$CXX" g++ gcc-c++
+  elif ! { have c++ || have g++ || have clang++; }; then need "C++ compiler (c++, g++ or clang++)" g++ gcc-c++; fi
+  ver=$("$PY" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+  inc=$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
+  [ -f "$inc/Python.h" ] || need "Python $ver headers ($inc/Python.h, for $PY)" "python$ver-dev" "python$ver-devel"
+  [ ${#missing[@]} -eq 0 ] && return 0
+  echo "setup: cannot build the messages of msg/; missing:" >&2
+  printf '         %s\n' "${missing[@]}" >&2
+  echo "       Debian/Ubuntu: sudo apt-get install ${apt[*]}" >&2
+  echo "       Fedora/RHEL:   sudo dnf install ${dnf[*]}" >&2
+  if [ ! -f "$inc/Python.h" ] && [ "${inc#/usr/}" = "$inc" ]; then
+    echo "       ($PY is not the distribution's Python: its headers come with its own installer)" >&2
+  fi
+  return 1
+}
+check_build_tools || exit 1
+
+if [ ! -x "$VENV/bin/python" ]; then
   echo "setup: creating $VENV with $PY ($("$PY" --version))"
   "$PY" -m venv "$VENV"
 fi

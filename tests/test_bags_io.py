@@ -59,7 +59,7 @@ def sample_messages(stamp_ns: int, seed: int = 0) -> dict[str, object]:
 
 
 def assert_same(a: object, b: object) -> None:
-    """Field-by-field equality of rosbags messages (numpy arrays compared exactly)."""
+    """Field-by-field equality of rosbags messages (numpy arrays compared exactly: a byte round trip)."""
     if isinstance(a, np.ndarray):
         assert isinstance(b, np.ndarray) and a.dtype == b.dtype
         np.testing.assert_array_equal(a, b)

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from _effect_meshes import barycentric_areas, disc, grid, icosphere, model_from_mesh, state_for
-from bubble_ros.core.effects import air_inflow, air_pressure, air_transfer
+from bubble_ros.core.effects import air_drag, air_inflow, air_pressure, air_transfer
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState
 
@@ -32,47 +32,63 @@ def _force(effect, model, state, control, h=0.02):
 
 # ---------------------------------------------------------------- air inflow (Eq. 5, 6, 9)
 
-def test_inflow_pushes_the_film_against_the_wand_motion_with_eq5_magnitude():
+def _air(effect, model, state, control, dt=0.02):
+    """The air velocity an effect's per-frame work writes (state.air_velocity starts at zero)."""
+    state.air_velocity = np.zeros((model.n_particles, 3))
+    effect.frame(model, state, control, dt)
+    f = _force(effect, model, state, control)
+    assert np.all(f == 0.0)                                  # the air effects add no force of their own
+    assert np.all(np.isfinite(state.air_velocity))
+    return state.air_velocity.copy()
+
+
+def test_inflow_is_eq5_air_against_the_wand_motion_capped_at_the_wand_speed():
     model, state = _disc_setup()
-    prm = {"h_wire": 0.4, "area_wm": 0.3, "gain": 2.0}
-    effect = air_inflow.build(prm, model)
-    f = _force(effect, model, state, _wands((0, 0, 1.0), (0, 0, 0.5)))
+    effect = air_inflow.build({"h_wire": 0.4, "area_wm": 0.3, "gain": 2.0}, model)
+    u = _air(effect, model, state, _wands((0, 0, 1.0), (0, 0, 0.5)))
     free = model.inv_mass > 0
-    assert np.all(f[~free] == 0.0)
-    assert np.all(f[free, 2] < 0.0)                         # wands move +z, film bulges −z
-    assert np.allclose(f[:, :2], 0.0, atol=1e-15)
-    i = 0                                                   # centre particle: d_L = d_R = 0.1 m
-    air_z = -0.4 * 0.3 * (1.0 / 1.1 + 0.5 / 1.1)
-    area = barycentric_areas(state.x, model.triangles)[i]
-    assert f[i, 2] == pytest.approx(2.0 * area * air_z, rel=1e-12)
+    assert np.all(u[~free] == 0.0)
+    assert np.all(u[free, 2] < 0.0)                          # wands move +z, the air at the film −z
+    assert np.allclose(u[:, :2], 0.0, atol=1e-15)
+    air_z = -2.0 * 0.4 * 0.3 * (1.0 / 1.1 + 0.5 / 1.1)      # centre particle: d_L = d_R = 0.1 m
+    assert u[0, 2] == pytest.approx(air_z, rel=1e-12)
+    strong = air_inflow.build({"h_wire": 5.0, "area_wm": 20.0, "gain": 10.0}, model)
+    capped = _air(strong, model, state, _wands((0, 0, 1.0), (0, 0, 0.5)))
+    assert np.linalg.norm(capped, axis=1).max() == pytest.approx(1.0, rel=1e-12)   # never faster than a wand
 
 
 def test_inflow_gate_wands_moving_together_do_not_inflate():
     model, state = _disc_setup()
     effect = air_inflow.build({}, model)
-    assert np.all(_force(effect, model, state, _wands((1.0, 0, 0), (-1.0, 0, 0))) == 0.0)   # cos θ = −1
-    assert np.all(_force(effect, model, state, _wands((0, 0, 1.0), (0, 0, 1.0), left_tracked=False,
-                                                      right_tracked=False)) == 0.0)
-    one = _force(effect, model, state, _wands((0, 0, 1.0), (0, 0, 0)))                    # one wand blows
+    assert np.all(_air(effect, model, state, _wands((1.0, 0, 0), (-1.0, 0, 0))) == 0.0)   # cos θ = −1
+    assert np.all(_air(effect, model, state, _wands((0, 0, 1.0), (0, 0, 1.0), left_tracked=False,
+                                                    right_tracked=False)) == 0.0)
+    one = _air(effect, model, state, _wands((0, 0, 1.0), (0, 0, 0)))                    # one wand blows
     assert one[0, 2] < 0.0
 
 
 def test_inflow_acts_only_on_attached_films_and_end_particles_option():
     model, state = _disc_setup()
     state.film_state[0] = FilmState.BUBBLE
-    assert np.all(_force(air_inflow.build({}, model), model, state, _wands((0, 0, 1), (0, 0, 1))) == 0.0)
+    assert np.all(_air(air_inflow.build({}, model), model, state, _wands((0, 0, 1), (0, 0, 1))) == 0.0)
     state.film_state[0] = FilmState.ATTACHED
-    f = _force(air_inflow.build({"target": "end_particles"}, model), model, state, _wands((0, 0, 1), (0, 0, 1)))
-    pushed = np.flatnonzero(f[:, 2] != 0.0)
+    u = _air(air_inflow.build({"target": "end_particles"}, model), model, state, _wands((0, 0, 1), (0, 0, 1)))
+    pushed = np.flatnonzero(u[:, 2] != 0.0)
     assert pushed.size > 0 and np.all(np.isin(pushed, air_inflow.end_particles(model).nonzero()[0]))
 
 
-def test_area_weighted_inflow_total_is_resolution_independent():
-    totals = []
+def test_inflow_air_at_a_point_is_resolution_independent():
+    centres = []
     for rings in (6, 12):
         model, state = _disc_setup(rings)
-        totals.append(_force(air_inflow.build({}, model), model, state, _wands((0, 0, 1), (0, 0, 1)))[:, 2].sum())
-    assert totals[1] == pytest.approx(totals[0], rel=0.1)      # only the free fraction of the disc changes
+        centres.append(_air(air_inflow.build({}, model), model, state, _wands((0, 0, 1), (0, 0, 1)))[0])
+    assert np.allclose(centres[0], centres[1], rtol=1e-12)
+
+
+def test_inflow_rejects_the_old_force_weighting():
+    model, _ = _disc_setup()
+    with pytest.raises(FilmError, match="weighting"):
+        air_inflow.build({"weighting": "particle"}, model)
 
 
 # ---------------------------------------------------------------- air transfer (Algorithm 2, Eq. 7, 8)
@@ -89,39 +105,30 @@ def _wands_right(v=(1.0, 0.0, 0.0)) -> Control:
     return _wands(v, v, left=(0.3, -0.05, 0.0), right=(0.3, 0.15, 0.0))
 
 
-def test_transfer_front_moves_one_ring_per_interval_against_the_wand_motion():
+def test_transfer_front_moves_one_ring_per_frame_against_the_wand_motion():
     model, state, x, dx = _strip()
     effect = air_transfer.build({"lambda_air": 0.6, "decay_time": 0.5, "gain": 0.0}, model)
     ctl = _wands_right()
     xmax = x[:, 0].max()
     for k in range(1, 6):
-        _force(effect, model, state, ctl, 0.02)
+        assert np.all(_air(effect, model, state, ctl) == 0.0)      # gain 0: the film feels none of it
         has_air = np.linalg.norm(state.air, axis=1) > 0
         cols = np.round((xmax - x[has_air, 0]) / dx).astype(int)
-        assert cols.max() == k                      # one ring further each interval
+        assert cols.max() == k                      # one ring further each frame
         assert np.all(state.air[has_air, 0] < 0)    # air flows left, opposite the wand
     assert np.all(state.air[np.isclose(x[:, 0], xmax)] == 0.0)   # senders' air deleted (Algorithm 2 line 9)
 
 
-def test_transfer_is_bounded_decays_and_substep_independent():
+def test_transfer_is_bounded_by_the_wand_speed_and_decays():
     model, state, x, dx = _strip()
-    prm = {"decay_time": 0.2}
-    effect = air_transfer.build(prm, model)
-    ctl = _wands_right()
-    seed_max = 0.0
+    effect = air_transfer.build({"decay_time": 0.2, "h_wire": 5.0, "area_wm": 20.0}, model)
+    ctl = _wands_right((2.0, 0.0, 0.0))
     for _ in range(40):
-        _force(effect, model, state, ctl, 0.02)
-        seed_max = max(seed_max, np.abs(effect._seed).max())
-        assert np.linalg.norm(state.air, axis=1).max() <= seed_max * (1 + 1e-12)
-    # substeps: 4 × 5 ms propagate exactly like one 20 ms frame
-    model2, state2, *_ = _strip()
-    e2 = air_transfer.build(prm, model2)
-    for _ in range(40 * 4):
-        _force(e2, model2, state2, ctl, 0.005)
-    assert np.array_equal(state.air, state2.air)
-    # the wand stops: the air leaves through the far edge and decays to nothing
-    for _ in range(30):
-        _force(effect, model, state, Control(), 0.02)
+        u = _air(effect, model, state, ctl)
+        assert np.linalg.norm(state.air, axis=1).max() <= 2.0 * (1 + 1e-12)
+        assert np.linalg.norm(u, axis=1).max() <= 2.0 * (1 + 1e-12)
+    for _ in range(30):                              # the wand stops: the air leaves and decays to nothing
+        _air(effect, model, state, Control())
     assert np.all(state.air == 0.0)
 
 
@@ -129,22 +136,21 @@ def test_transfer_gate_lambda_air_blocks_air_across_the_flow():
     model, state, x, dx = _strip()
     effect = air_transfer.build({"gain": 0.0}, model)
     for _ in range(3):
-        _force(effect, model, state, _wands_right((0.0, 0.0, 1.0)), 0.02)   # air normal to the flat film
+        _air(effect, model, state, _wands_right((0.0, 0.0, 1.0)))   # air normal to the flat film
     assert np.all(state.air == 0.0)
 
 
-def test_transfer_force_is_the_normal_projection_of_the_air():
+def test_transfer_adds_gain_times_the_air_on_attached_films_only():
     model, state, x, dx = _strip()
-    tilt = np.deg2rad(30.0)
-    state.x[:, 2] = state.x[:, 0] * np.tan(tilt)           # tilted plane, normal (−sin, 0, cos)
-    state.air[:] = np.array([-2.0, 0.0, 0.0])
-    effect = air_transfer.build({"gain": 3.0, "interval": 1.0}, model)   # no propagation in this substep
-    f = _force(effect, model, state, Control(), 0.01)
-    n = np.array([-np.sin(tilt), 0.0, np.cos(tilt)])
-    area = barycentric_areas(state.x, model.triangles)
+    effect = air_transfer.build({"gain": 0.5}, model)
+    ctl = _wands_right()
+    for _ in range(4):
+        u = _air(effect, model, state, ctl)
     free = model.inv_mass > 0
-    expected = 3.0 * area[free, None] * (-2.0 * n[0]) * n
-    assert np.allclose(f[free], expected, rtol=1e-9, atol=1e-18)
+    assert np.abs(u[free]).max() > 0
+    assert np.allclose(u[free], 0.5 * state.air[free], rtol=1e-12, atol=1e-15)
+    state.film_state[0] = FilmState.BUBBLE
+    assert np.all(_air(effect, model, state, ctl) == 0.0)
 
 
 # ---------------------------------------------------------------- air pressure (Eq. 10, 11, Boyle)
@@ -160,14 +166,15 @@ def test_paper_pressure_scales_with_compression_p0v0_over_v():
     model, state = _bubble()
     state.air[:] = np.array([1.0, 0.0, 0.0])
     effect = air_pressure.build({"form": "paper"}, model)
-    f1 = _force(effect, model, state, Control())
+    assert not effect.per_substep
+    u1 = _air(effect, model, state, Control())
     v = effect.volumes[0]
-    assert state.film_volume0[0] == pytest.approx(v)          # stored at the first apply
+    assert state.film_volume0[0] == pytest.approx(v)          # stored at the first frame
+    assert np.allclose(u1, state.air, rtol=1e-12)              # uncompressed: the circulating air itself
     state.film_volume0[0] = 2.0 * v                            # the bubble is now compressed to V0/2
-    f2 = _force(effect, model, state, Control())
+    u2 = _air(effect, model, state, Control())
     assert effect.pressures[0] == pytest.approx(2.0 * air_pressure.PAPER_P0)
-    assert np.allclose(f2, 2.0 * f1, rtol=1e-12)
-    assert np.abs(f1).max() > 0
+    assert np.allclose(u2, 2.0 * u1, rtol=1e-12)
 
 
 def test_physical_pressure_is_young_laplace_radial_and_balanced():
@@ -212,17 +219,6 @@ def test_films_feel_no_pressure_and_parameters_are_validated():
         air_pressure.build({"form": "magic"}, model)
     with pytest.raises(FilmError, match="h_wire"):
         air_inflow.build({"h_wire": -1.0}, model)
-
-
-def test_per_frame_normals_from_simulation_are_used_when_present():
-    model, state = _disc_setup()
-    n = model.n_particles
-    state.normal = np.tile([1.0, 0.0, 0.0], (n, 1))           # Simulation's per-frame fields (State.normal/area)
-    state.area = np.full(n, 2e-4)
-    f = _force(air_inflow.build({"gain": 1.0}, model), model, state, _wands((1.0, 0, 0), (1.0, 0, 0)))
-    free = model.inv_mass > 0
-    assert np.allclose(f[free, 1:], 0.0) and np.all(f[free, 0] < 0.0)
-    assert f[0, 0] == pytest.approx(2e-4 * -0.5 * 0.5 * 2.0 / 1.1, rel=1e-12)
 
 
 def test_transfer_gather_weights_by_a_dir_and_gates_at_lambda_air():
@@ -277,33 +273,68 @@ def test_physical_pressure_does_not_depend_on_the_winding():
     assert np.all(np.einsum("ij,ij->i", forces[1], x) > 0)          # outward for either winding
 
 
-def test_particle_weighting_is_the_papers_per_particle_force():
+# ---------------------------------------------------------------- air drag: the film follows the air
+
+def _drag_setup(thickness=1e-6):
     model, state = _disc_setup()
-    effect = air_inflow.build({"weighting": "particle", "gain": 1.0, "h_wire": 0.5, "area_wm": 0.5}, model)
-    f = _force(effect, model, state, _wands((0, 0, 1.0), (0, 0, 1.0)))
-    assert f[0, 2] == pytest.approx(-0.25 * 2.0 / 1.1, rel=1e-12)      # proj_n air_i itself, newtons
-    with pytest.raises(FilmError, match="weighting"):
-        air_inflow.build({"weighting": "volume"}, model)
-
-
-def test_transfer_force_is_reused_within_a_frame_only_while_its_inputs_are_unchanged():
-    """Substeps of one frame reuse the force; new air, normals, a dead particle or a burst film recompute it."""
-    model, state, x, dx = _strip()
     n = model.n_particles
     state.normal = np.tile([0.0, 0.0, 1.0], (n, 1))
-    state.area = np.full(n, dx * dx)
-    state.air[:] = np.array([0.0, 0.0, 1.0])
-    effect = air_transfer.build({"gain": 2.0, "interval": 1.0}, model)
-    first = _force(effect, model, state, Control(), 0.01)
-    assert np.array_equal(_force(effect, model, state, Control(), 0.01), first)      # reused, same bits
-    fresh = air_transfer.build({"gain": 2.0, "interval": 1.0}, model)
-    state.air[:] = np.array([0.0, 0.0, 2.0])
-    effect.propagate(model, state, Control())                  # a propagation changes the air: recompute
-    state.air[:] = np.array([0.0, 0.0, 2.0])
-    assert np.array_equal(_force(effect, model, state, Control(), 0.01), _force(fresh, model, state, Control(), 0.01))
-    state.normal = np.tile([0.0, 1.0, 0.0], (n, 1))            # next frame: new normals
-    assert np.abs(_force(effect, model, state, Control(), 0.01)[:, 2]).max() == 0.0
-    state.alive[5] = False                                     # a burst particle mid-frame
-    assert np.all(_force(effect, model, state, Control(), 0.01)[5] == 0.0)
-    state.film_state[0] = FilmState.BURSTING                   # only attached films feel the transfer
-    assert np.all(_force(effect, model, state, Control(), 0.01) == 0.0)
+    state.area = barycentric_areas(state.x, model.triangles)
+    state.air_velocity = np.zeros((n, 3))
+    return model, state
+
+
+def _drag_substep(effect, model, state, control, h):
+    f = _force(effect, model, state, control, h)
+    state.v += h * f * model.inv_mass[:, None]
+
+
+def test_pressure_drag_is_the_exact_quadratic_law_and_never_overshoots_the_air():
+    model, state = _drag_setup()
+    drag = air_drag.build({"rate": 0.0, "drag_coefficient": 1.2}, model)
+    free = np.flatnonzero(model.inv_mass > 0)
+    i = free[0]
+    k = 0.5 * 1.2 * 1.2 * state.area[i] * model.inv_mass[i]          # 1/m: dw/dt = -k w|w|
+    state.v[:, 2] = 2.0
+    state.air_velocity[:, 2] = -0.5                                   # film 2.5 m/s faster than its air
+    ctl = _wands((0, 0, 0.5), (0, 0, 0.5))
+    w0, t = 2.5, 0.0
+    for h in (1e-4, 1e-3, 0.02, 1.0):                                 # any step: exact, monotone
+        _drag_substep(drag, model, state, ctl, h)
+        t += h
+        w = state.v[i, 2] + 0.5
+        assert w == pytest.approx(w0 / (1.0 + k * w0 * t), rel=1e-9)
+        assert 0.0 <= w <= 2.5
+    assert np.allclose(state.v[free, :2], 0.0)                        # only the normal component
+
+
+def test_attached_films_are_dragged_no_faster_than_the_fastest_wand():
+    model, state = _drag_setup()
+    drag = air_drag.build({"rate": 0.0, "drag_coefficient": 2.0}, model)
+    state.air_velocity[:, 2] = -50.0                                  # an absurd air field
+    ctl = _wands((0, 0, 0.7), (0, 0, 0.3))
+    for _ in range(200):
+        _drag_substep(drag, model, state, ctl, 1e-3)
+    free = model.inv_mass > 0
+    assert np.all(state.v[free, 2] >= -0.7 * (1 + 1e-9))
+    assert np.all(state.v[free, 2] < -0.6)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**31 - 1), h=st.floats(1e-5, 0.05), cd=st.floats(0.1, 10.0))
+def test_drag_alone_moves_every_particle_monotonically_toward_its_air(seed, h, cd):
+    model, state = _drag_setup()
+    rng = np.random.default_rng(seed)
+    drag = air_drag.build({"rate": 0.0, "drag_coefficient": cd}, model)
+    state.v[:] = rng.normal(0.0, 3.0, size=state.v.shape)
+    state.air_velocity[:] = rng.normal(0.0, 1.0, size=state.v.shape)
+    state.film_state[0] = FilmState.BUBBLE                            # uncapped air
+    w_prev = np.abs(state.v[:, 2] - state.air_velocity[:, 2])
+    sign = np.sign(state.v[:, 2] - state.air_velocity[:, 2])
+    for _ in range(10):
+        _drag_substep(drag, model, state, Control(), h)
+        w = state.v[:, 2] - state.air_velocity[:, 2]
+        free = model.inv_mass > 0
+        assert np.all(np.abs(w[free]) <= w_prev[free] * (1 + 1e-12))
+        assert np.all(np.sign(w[free]) * sign[free] >= 0)             # never crosses the air's speed
+        w_prev = np.abs(w)

@@ -37,8 +37,8 @@ def test_rim_speed_follows_taylor_culick(e):
     sel = (r > 0.05) & (r < 0.15)
     speed = np.polyfit(t[sel], r[sel], 1)[0]
     expected = bursting.rim_speed(GAMMA, e)
-    # the front runs along mesh edges, whose paths are a few percent longer than straight lines
-    assert 0.88 * expected < speed < 1.02 * expected, (speed, expected)
+    # the front crosses triangles (edge-only timing measured 0.95 here)
+    assert 0.96 * expected < speed < 1.02 * expected, (speed, expected)
 
 
 def test_thick_film_does_not_burst_and_thin_spot_starts_a_crack():

@@ -106,7 +106,7 @@ def test_ground_and_wand_tips_push_bubbles_but_not_the_attached_film():
     state.film_state[0] = FilmState.ATTACHED
     state.x[:, 2] += 1.0                                   # lift off the ground: only the tip could act
     ctl.left = ctl.left + [0.0, 0.0, 1.0]
-    assert np.all(_apply(effect, model, state, ctl) == 0.0)
+    assert np.all(_apply(effect, model, state, ctl) == 0.0)   # exact: no contact, forces never written
 
 
 def test_stability_bound_counts_contacts_and_parameters_are_validated():
@@ -124,7 +124,7 @@ def test_contacts_that_appear_later_are_found_and_the_list_is_reused():
     model, state, n = _two_discs(gap_fraction=3.0)
     effect = collisions.build({"ground": False}, model)
     d_c = effect.contact_distance
-    assert np.all(_apply(effect, model, state) == 0.0)
+    assert np.all(_apply(effect, model, state) == 0.0)   # exact: no contact, forces never written
     gap = state.x[n, 2] - state.x[0, 2]
     steps = 60
     seen = False

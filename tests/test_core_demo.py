@@ -64,4 +64,4 @@ def test_default_scene_blows_a_bubble_and_a_smaller_film_follows():
     assert sim.counters["bubbles"] >= 1 and bubble_at is not None
     assert away > 0.05                                                  # the bubble floats off the wands
     assert new_film_size is not None and new_film_size < 0.85 * first_size
-    assert levels[-1] < levels[0] == 1.0
+    assert levels[-1] < levels[0] == 1.0              # exact: the level starts at the literal 1.0

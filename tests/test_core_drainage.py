@@ -19,7 +19,7 @@ def _run(effect, model, state, steps: int, h: float) -> None:
     for _ in range(steps):
         effect.apply(model, state, Control(), f, h)
         state.time += h
-    assert np.all(f == 0.0)
+    assert np.all(f == 0.0)                  # exact: drainage never writes forces
 
 
 @pytest.mark.parametrize("law", ["paper", "lubrication"])
@@ -60,7 +60,7 @@ def test_horizontal_film_does_not_drain():
     state = state_for(model, x, 1e-6)
     w0 = state.water.copy()
     _run(drainage.build({}, model), model, state, 50, 0.02)
-    assert np.array_equal(state.water, w0)
+    assert np.array_equal(state.water, w0)   # exact: in z = 0 no neighbour is downhill, nothing is moved
 
 
 def test_lubrication_law_matches_mysels_profile():
@@ -86,7 +86,7 @@ def test_dead_particles_keep_their_water():
     state.alive[12:18] = False
     w0 = state.water.copy()
     _run(drainage.build({"law": "lubrication"}, model), model, state, 100, 1.0)
-    assert np.array_equal(state.water[12:18], w0[12:18])
+    assert np.array_equal(state.water[12:18], w0[12:18])   # exact: dead particles are skipped
     assert state.water.sum() == pytest.approx(w0.sum(), rel=1e-12)
 
 
@@ -107,7 +107,7 @@ def test_drainage_runs_on_accumulated_time_independent_of_substeps():
         state = state_for(model, x, 300e-9)
         _run(drainage.build({}, model), model, state, steps, h)
         results.append(state.water.copy())
-    assert np.allclose(results[0], results[1], rtol=1e-9, atol=0.0)
+    assert np.allclose(results[0], results[1], rtol=1e-9, atol=0.0)   # water > 0 everywhere: relative
     e = results[0] / barycentric_areas(x, tri)
     assert np.ptp(e) > 1e-10                                # it did drain (≈ 2.5 nm/s)
 
@@ -127,4 +127,4 @@ def test_drainage_conserves_and_stays_nonnegative_for_any_orientation(seed, law,
     _run(drainage.build({"law": law}, model), model, state, 5, h)
     assert state.water.sum() == pytest.approx(w0.sum(), rel=1e-12)
     assert np.all(state.water >= 0.0) and np.all(np.isfinite(state.thickness)) and np.all(state.thickness >= 0)
-    assert np.array_equal(state.water[~state.alive], w0[~state.alive])
+    assert np.array_equal(state.water[~state.alive], w0[~state.alive])   # exact: dead particles are skipped

@@ -95,7 +95,7 @@ def test_area_gradient_matches_finite_differences():
 def test_thickness_is_water_over_area_and_zero_without_area():
     water, area, out = np.array([1e-10, 2e-10, 3e-10]), np.array([1e-4, 0.0, 3e-4]), np.empty(3)
     update_thickness(water, area, out)
-    assert np.allclose(out, [1e-6, 0.0, 1e-6])
+    np.testing.assert_allclose(out, [1e-6, 0.0, 1e-6], rtol=1e-12, atol=1e-18)   # np.allclose's atol=1e-8 was 1 %
 
 
 def test_compaction_drops_dead_vertices_springs_triangles_and_empty_films():

@@ -83,12 +83,13 @@ def test_air_mass_is_inertia_only_and_kinematic_particles_stay_fixed(disc):
     x, model, area = disc
     inv = air_loaded_inv_mass(model.mass, model.inv_mass, area, 0.0)
     free = model.inv_mass > 0
-    assert np.all(inv[~free] == 0.0)
+    assert np.all(inv[~free] == 0.0)                                  # exact: kinematic ones keep 0
     np.testing.assert_allclose(1.0 / inv[free], model.mass[free] + air_mass(area, 0.0)[free], rtol=1e-12)
     k = 2.4048 / RADIUS
     np.testing.assert_allclose(air_mass(area, k), 2 * AIR_DENSITY * area / k, rtol=1e-12)
     same = model.inv_mass.copy()
-    air_loaded_inv_mass(model.mass, same, area, k, out=same)          # in place, as Simulation does
+    air_loaded_inv_mass(model.mass, same, area, k, out=same)          # in place, as Simulation does:
+    # the same computation on the same machine, so the same bits
     np.testing.assert_array_equal(same, air_loaded_inv_mass(model.mass, model.inv_mass, area, k))
     with pytest.raises(FilmError, match="air_wavenumber"):
         air_loaded_inv_mass(model.mass, model.inv_mass, area, -1.0)

@@ -110,7 +110,7 @@ def test_kernels_give_identical_bits_on_one_and_two_threads(film):
         one = with_threads(1, fn)
         two = with_threads(2, fn)
         assert np.all(np.isfinite(one))
-        assert one.tobytes() == two.tobytes(), fn.__name__
+        assert one.tobytes() == two.tobytes(), fn.__name__   # same machine, same inputs: same bits
 
 
 def test_serial_python_and_parallel_spring_kernel_agree(film):
@@ -224,7 +224,7 @@ def test_params_reject_unknown_and_area_range():
         st.parse_params({"stiffness": 1.0})
     with pytest.raises(FilmError, match="gamma"):
         area_tension.parse_params({"gamma": 0.1})
-    assert area_tension.parse_params({}).gamma == 0.03
+    assert area_tension.parse_params({}).gamma == 0.03   # exact: the default literal
 
 
 def test_substeps_satisfy_the_bound_and_are_minimal():
@@ -258,13 +258,13 @@ def test_integrators_leave_kinematic_particles_alone(film):
     b = model.boundary
     xs, vs = x.copy(), v.copy()
     symplectic_euler(xs, vs, f, model.inv_mass, 1e-4)
-    assert np.array_equal(vs[b], v[b]) and np.array_equal(xs[b], x[b])
+    assert np.array_equal(vs[b], v[b]) and np.array_equal(xs[b], x[b])   # exact: never touched
     f[b] = 0.0
     for h in (0.02, 1e-3):
         xs, vs = x.copy(), v.copy()
         k = st.symmetric_ring_stiffness(model.ring_ptr, model.ring_nbr, E)
         implicit_euler(xs, vs, f, model.mass, model.inv_mass, model.ring_ptr, model.ring_nbr, rest, k, 1e-6, h)
-        assert np.array_equal(xs[b], x[b]) and np.array_equal(vs[b], v[b])
+        assert np.array_equal(xs[b], x[b]) and np.array_equal(vs[b], v[b])   # exact: never touched
         free = model.inv_mass > 0
         assert np.all(np.isfinite(xs)) and not np.array_equal(xs[free], x[free])
 
@@ -377,7 +377,7 @@ def test_frozen_area_form_equals_exact_at_refresh_and_refreshes_only_when_due():
     state.x[:, 2] *= 2.0
     state.time = 0.03
     frozen.omega_sq_bound(model, state)
-    assert np.array_equal(frozen.ring_k, k0)          # not due yet
+    assert np.array_equal(frozen.ring_k, k0)          # not due yet (exact: the cached stiffness kept)
     state.time = 0.05
     frozen.apply(model, state, None, f_frozen, 1e-4)
     assert np.array_equal(frozen.ring_k, k0)          # apply never refreshes

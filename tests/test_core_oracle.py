@@ -74,8 +74,8 @@ def test_single_stretched_spring_matches_hand_computation() -> None:
     E = np.array([3.0, 5.0])
     f = np.zeros_like(x)
     oracle.spring_forces(x, v, ring_ptr, ring_nbr, ring_rest, E, 0.1, f)
-    np.testing.assert_allclose(f[0], [3.0 * 0.5 + 0.1 * 0.5, 0.0, 0.0])
-    np.testing.assert_allclose(f[1], [-(5.0 * 0.5 + 0.1 * 0.5), 0.0, 0.0])
+    np.testing.assert_allclose(f[0], [3.0 * 0.5 + 0.1 * 0.5, 0.0, 0.0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(f[1], [-(5.0 * 0.5 + 0.1 * 0.5), 0.0, 0.0], rtol=1e-12, atol=1e-12)
 
 
 def test_kinematic_particles_stay_put() -> None:
@@ -83,7 +83,7 @@ def test_kinematic_particles_stay_put() -> None:
     x1, v1, f = x.copy(), v.copy(), np.zeros_like(x)
     oracle.step(x1, v1, mesh.ring_ptr, mesh.ring_nbr, mesh.ring_rest, E, KD, inv_mass, H, f)
     b = mesh.boundary
-    np.testing.assert_array_equal(x1[b], x[b])
+    np.testing.assert_array_equal(x1[b], x[b])        # exact: inv_mass 0 adds exact zeros
     np.testing.assert_array_equal(v1[b], v[b])
     assert np.abs(x1 - x).max() > 0.0
 

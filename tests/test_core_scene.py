@@ -24,7 +24,7 @@ def test_every_paper_figure_has_a_scene_with_table1_counts():
     assert {"default", "fig8", "fig9", *TABLE1} <= names
     for name, count in TABLE1.items():
         scene = load_scene(name)
-        assert scene.tool.particles == count and scene.frame_dt == 0.02
+        assert scene.tool.particles == count and scene.frame_dt == 0.02   # exact: parsed from the YAML
     assert load_scene("fig11b").tool.kind is ToolKind.SINGLE_RING
     assert load_scene("fig10b").input.source is InputSource.ONE_HAND_CIRCLE
 

@@ -91,8 +91,13 @@ def test_pinch_off_makes_a_closed_bubble_and_a_smaller_film_follows():
     assert n_new < 0.85 * n_first
     kb = int(np.flatnonzero(sim.state.film_state == FilmState.BUBBLE)[0])
     assert sim.state.x[sim.model.film_offsets[kb]:sim.model.film_offsets[kb + 1], 2].mean() < z0 - 0.05
-    # the bubble reaches floor_z and is removed by compaction
-    _frames(sim, lambda t: mid + [-0.35, 0, 0], lambda t: mid + [0.35, 0, 0], 60)
+    # the bubble sinks at a giant bubble's slow pace (air drag), reaches floor_z and is removed
+    _frames(sim, lambda t: mid + [-0.35, 0, 0], lambda t: mid + [0.35, 0, 0], 10)
+    span = slice(sim.model.film_offsets[kb], sim.model.film_offsets[kb + 1])
+    sink = float(sim.state.v[span, 2].mean())
+    assert -1.0 < sink < -0.02
+    frames = int((sim.state.x[span, 2].min() - 0.2) / -sink / 0.02 * 1.5) + 20
+    _frames(sim, lambda t: mid + [-0.35, 0, 0], lambda t: mid + [0.35, 0, 0], frames)
     assert sim.counters["bubbles_removed"] == 1 and list(sim.state.film_state) == [FilmState.ATTACHED]
 
 

@@ -23,7 +23,7 @@ def test_bspline_weights_partition_unity_and_end_of_segment_lags_one_sample():
     for u in np.linspace(0.0, 1.0, 11):
         assert bspline_weights(u).sum() == pytest.approx(1.0)
         assert np.all(bspline_weights(u) >= -1e-12)
-    np.testing.assert_allclose(bspline_weights(1.0), [0.0, 1 / 6, 4 / 6, 1 / 6])
+    np.testing.assert_allclose(bspline_weights(1.0), [0.0, 1 / 6, 4 / 6, 1 / 6], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(BSPLINE_M.sum(axis=1), [0, 0, 0, 1], atol=1e-12)
     # control points on a ramp P_i = i: the newest segment's end sits at the previous sample
     ctrl = np.array([0.0, 1.0, 2.0, 3.0])
@@ -168,7 +168,7 @@ def test_reset_forgets_history():
     _run(f, [(1.0, 1.0, 1.0)] * 10)
     f.reset()
     pos, _ = f.update(10.0, np.array([5.0, 0.0, 0.0]))
-    np.testing.assert_allclose(pos, [5.0, 0.0, 0.0])
+    np.testing.assert_allclose(pos, [5.0, 0.0, 0.0])   # the first sample after reset is copied as is
 
 
 def test_parameter_validation_names_the_field():
@@ -217,7 +217,7 @@ def test_gate_passes_trusted_samples_unchanged_even_through_a_sudden_reversal():
     out = _gate_feed(gate, xs)
     assert out[0][1] is GateVerdict.STARTED
     assert all(v is GateVerdict.ACCEPTED for _, v in out[1:])
-    np.testing.assert_array_equal(np.array([o for o, _ in out]), np.array(xs))
+    np.testing.assert_array_equal(np.array([o for o, _ in out]), np.array(xs))   # exact: accepted = copied
 
 
 def test_gate_predictor_learns_the_ramp_velocity():
@@ -243,7 +243,7 @@ def test_gate_replaces_a_suspect_jump_by_the_prediction_and_reacquires_after_max
     z = xs[0] + np.array([0.3, 0.0, 0.0]) * t + jump
     out, verdict = gate.update(t, z, True)
     assert verdict is GateVerdict.REACQUIRED
-    np.testing.assert_array_equal(out, z)
+    np.testing.assert_array_equal(out, z)               # exact: reacquired = the sample copied
 
 
 def test_gate_fuses_a_mildly_biased_suspect_sample_with_the_prediction():
@@ -268,7 +268,7 @@ def test_gate_rejects_a_trusted_teleport_beyond_reject_at_and_restarts_after_res
     assert verdict is GateVerdict.REJECTED and abs(out[0]) < 0.01
     gate.reset()
     out, verdict = gate.update(21 * DT, np.array([1.0, 0.2, 2.2]), False)
-    assert verdict is GateVerdict.STARTED and out[0] == 1.0
+    assert verdict is GateVerdict.STARTED and out[0] == 1.0   # exact: started = the sample copied
 
 
 def test_gate_measurement_noise_grows_with_depth():

@@ -17,8 +17,8 @@ def test_ids_map_to_bodies_and_k4abt_joints_rotated_from_optical():
     np.testing.assert_allclose(f1.position("pelvis"), [0.0, -0.1, 2.5], rtol=1e-6)
     assert f1.stamp_ns == 500
     assert f1.state("wrist_left") is TrackingState.TRACKED
-    assert f1.state("head") is TrackingState.NOT_TRACKED and f1.confidence[JOINT_INDEX["head"]] == 0.0
-    assert frames[1].position("wrist_left")[0] == 1.0
+    assert f1.state("head") is TrackingState.NOT_TRACKED and f1.confidence[JOINT_INDEX["head"]] == 0.0   # 0/1 flag
+    assert frames[1].position("wrist_left")[0] == 1.0          # exact: -1.0 only negated
 
 
 def test_y_up_axes_are_kept():

@@ -39,9 +39,9 @@ def test_configs_round_trip_through_flat_parameters():
     flat.update({"method": "bspline_foaw", "bspline.pull_time_s": 0.1, "camera_rotation": "quaternion",
                  "camera_quaternion_xyzw": [0.0, 0.0, 0.0, 2.0]})
     cfg = build_config(StabilizerConfig, nest(flat))
-    assert cfg.method is FilterMethod.BSPLINE_FOAW and cfg.bspline.pull_time_s == 0.1
+    assert cfg.method is FilterMethod.BSPLINE_FOAW and cfg.bspline.pull_time_s == 0.1   # exact: copied
     assert cfg.camera_rotation is RotationInput.QUATERNION
-    np.testing.assert_allclose(cfg.rotation(), np.eye(3))
+    np.testing.assert_allclose(cfg.rotation(), np.eye(3), rtol=1e-12, atol=1e-12)
     with pytest.raises(InputError, match="pull_time_s"):
         build_config(StabilizerConfig, nest({"bspline.pull_time_s": -1.0}))
     assert build_config(BodySelectorConfig, {"switch_margin_m": 0.5}).switch_margin_m == 0.5

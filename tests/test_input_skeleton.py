@@ -30,7 +30,7 @@ def test_frame_lookup_by_name():
     pos = np.arange(32 * 3, dtype=np.float32).reshape(32, 3)
     f = make_frame(5, 1, pos)
     assert f.index("wrist_right") == 14
-    np.testing.assert_array_equal(f.position("wrist_left"), pos[7])
+    np.testing.assert_array_equal(f.position("wrist_left"), pos[7])   # exact: a lookup
     assert f.state("head") is TrackingState.TRACKED
     with pytest.raises(InputError, match="'elbow_middle' not in frame"):
         f.index("elbow_middle")

@@ -75,8 +75,8 @@ def test_nonfinite_wrist_holds_that_wand(bad):
     e = s.update(frame(5, left=np.array([bad, 0.2, 2.0])))
     assert s.counters["nonfinite"] == 1
     assert not e.left.tracked and e.right.tracked
-    np.testing.assert_array_equal(e.left.position, before.left.position)
-    np.testing.assert_array_equal(e.left.velocity, 0.0)
+    np.testing.assert_array_equal(e.left.position, before.left.position)   # exact: held = copied,
+    np.testing.assert_array_equal(e.left.velocity, 0.0)                   # velocity set to zeros
 
 
 def test_out_of_volume_is_held_and_counted():

@@ -20,6 +20,7 @@ def _dump(src):
 
 
 def test_same_seed_gives_identical_stream_and_reiteration_repeats():
+    # bit-identical on purpose: the same computation twice in one process
     a = SyntheticSource(Gesture.BOTH_CIRCLE, seed=7, second_visitor=True)
     b = SyntheticSource(Gesture.BOTH_CIRCLE, seed=7, second_visitor=True)
     first = _dump(a)

@@ -47,6 +47,7 @@ def test_mesh_fields_use_the_bulk_copy_path():
     drops = conv.snapshot_to_droplets_msg(snap, 1_500_000_000, "world")
     assert isinstance(mesh.positions, array.array) and mesh.positions.typecode == "f"
     assert isinstance(topo.triangles, array.array) and topo.triangles.typecode == "I"
+    # exact: the messages copy the float32/uint32 buffers byte for byte
     np.testing.assert_array_equal(conv.read_float32(mesh.positions, 3), np.asarray(snap.positions))
     np.testing.assert_array_equal(conv.read_uint32(topo.triangles, 3), np.asarray(snap.triangles))
     np.testing.assert_array_equal(conv.read_float32(drops.radii), np.asarray(snap.droplet_radii))
@@ -69,7 +70,7 @@ def test_serialized_mesh_round_trip():
     snap = _snapshot(500)
     raw = serialize_message(conv.snapshot_to_mesh_msg(snap, 42, "world"))
     back = deserialize_message(raw, FilmMesh)
-    np.testing.assert_array_equal(conv.read_float32(back.positions, 3), np.asarray(snap.positions))
+    np.testing.assert_array_equal(conv.read_float32(back.positions, 3), np.asarray(snap.positions))   # bytes
     assert conv.stamp_to_ns(back.header.stamp) == 42
 
 

@@ -85,7 +85,7 @@ def test_render_is_deterministic_and_shading_modes_differ():
     snap = sphere_snapshot(rings=12, segments=24)
     camera = orbit_camera((0.0, 0.0, 1.5), 2.2)
     first = render_snapshot(snap, camera, W, H)
-    np.testing.assert_array_equal(first, render_snapshot(snap, camera, W, H))
+    np.testing.assert_array_equal(first, render_snapshot(snap, camera, W, H))   # same run twice: same bits
     flat = render_snapshot(snap, camera, W, H, shading=Shading.FLAT)
     assert np.abs(flat.astype(int) - first).max() > 10
     for mode in ColourMode:
@@ -104,7 +104,7 @@ def test_png_and_gif_round_trip(tmp_path):
     frames = [render_snapshot(sphere_snapshot(rings=8, segments=16, centre=(0.0, 0.0, 1.5 + 0.05 * k)),
                               front_camera(), W, H) for k in range(3)]
     png = write_png(tmp_path / "frame.png", frames[0])
-    np.testing.assert_array_equal(np.asarray(Image.open(png).convert("RGB")), frames[0])
+    np.testing.assert_array_equal(np.asarray(Image.open(png).convert("RGB")), frames[0])   # PNG is lossless
     gif = write_gif(tmp_path / "anim.gif", frames, fps=10)
     with Image.open(gif) as animation:
         assert animation.n_frames == 3 and animation.size == (W, H)

@@ -187,7 +187,7 @@ def test_visitor_silhouette_is_opt_in_and_stands_behind_the_film(small_run: rs.S
     plain = rs.draw_frame(small_run, moment, camera, W, H, ColourMode.INTERFERENCE, None)
     again = rs.draw_frame(small_run, moment, camera, W, H, ColourMode.INTERFERENCE, None, visitor=False)
     with_visitor = rs.draw_frame(small_run, moment, camera, W, H, ColourMode.INTERFERENCE, None, visitor=True)
-    np.testing.assert_array_equal(plain, again)
+    np.testing.assert_array_equal(plain, again)   # the same drawing twice: same bits
     assert (np.abs(with_visitor.astype(int) - plain).sum(axis=2) > 20).mean() > 0.02
 
 

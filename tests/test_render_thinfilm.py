@@ -95,13 +95,14 @@ def test_colour_sequence_by_thickness(d_nm, name, hue_low, hue_high, min_chroma)
 def test_thick_films_wash_out_to_pastel():
     chroma = [hue_lightness_chroma(d)[2] for d in (1500, 2000, 2500, 3000)]
     assert max(chroma) < 0.1 < hue_lightness_chroma(300)[2]
+    # uint8 colours: the thickness is clipped to the table's last entry, so the same entry
     np.testing.assert_array_equal(thickness_to_rgb(np.array([3e-6, 5e-6, 1.0])), thickness_to_rgb(np.full(3, 3e-6)))
 
 
 def test_colour_depends_on_view_angle():
     normal = thickness_to_rgb(np.full(4, 300 * NM))
     tilted = thickness_to_rgb(np.full(4, 300 * NM), np.array([1.0, 0.7, 0.3, -0.7]))
-    np.testing.assert_array_equal(normal[0], tilted[0])
+    np.testing.assert_array_equal(normal[0], tilted[0])  # uint8, cos 1 is the default: same colour
     assert np.abs(normal[1].astype(int) - tilted[1]).max() > 20  # refraction shifts the phase
     np.testing.assert_array_equal(tilted[1], tilted[3])  # seen from the back face: same colour
     # at grazing incidence Fresnel takes the reflection towards white

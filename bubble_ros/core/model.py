@@ -80,6 +80,9 @@ class State:
     area: np.ndarray = field(default_factory=lambda: np.zeros(0))             # (N,) Meyer mixed Voronoi area, m^2
     normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))      # (N,3) unit area-weighted normals
     film_volume: np.ndarray = field(default_factory=lambda: np.zeros(0))      # (F,) current enclosed volume, m^3
+    # The air's velocity at each particle (m/s, world frame, wind excluded): zeroed each frame, then written
+    # by the air effects' `frame` (inflow, transfer, bubble pressure); air_drag drags the film toward it.
+    air_velocity: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (N,3)
     # Aerosol droplets made by bursting (paper sec. 6.1); free spheres, not film particles.
     droplet_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (D,3) m
     droplet_v: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (D,3) m/s

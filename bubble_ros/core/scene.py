@@ -16,11 +16,14 @@ import yaml
 from bubble_ros.core.effects.base import EFFECT_MODULES
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.params import PAPER_FRAME_DT, check_table2, from_mapping, ranged
+from bubble_ros.core.plausibility import GuardParams
 from bubble_ros.core.tools import ToolKind, ToolParams
 from bubble_ros.paths import data_path
 
 SCENES_DIR = data_path("config", "scenes")
-SCENE_KEYS = ("name", "description", "figure", "tool", "input", "frame_dt", "integrator", "effects")
+SCENE_KEYS = ("name", "description", "figure", "tool", "input", "frame_dt", "integrator", "guard", "effects")
+# effects that only set the air's velocity: without air_drag nothing would move the film with it
+AIR_SOURCES = ("air_inflow", "air_transfer")
 
 
 class InputSource(Enum):
@@ -73,6 +76,7 @@ class Scene:
     input: InputSpec = field(default_factory=InputSpec)
     frame_dt: float = PAPER_FRAME_DT
     integrator: IntegratorSpec = field(default_factory=IntegratorSpec)
+    guard: GuardParams = field(default_factory=GuardParams)
     effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     description: str = ""
     figure: str | None = None
@@ -122,6 +126,10 @@ def parse_effects(data: Any) -> dict[str, dict[str, Any]]:
             raise FilmError(f"effects.{name} must be a mapping of parameters, got {params!r}")
         check_table2(f"effects.{name}", params)
         out[str(name)] = dict(params)
+    sources = [n for n in AIR_SOURCES if n in out]
+    if sources and "air_drag" not in out:
+        raise FilmError(f"effects: {', '.join(sources)} set the air's velocity, which only air_drag turns into "
+                        "film motion; add air_drag to the scene")
     return out
 
 
@@ -150,6 +158,7 @@ def scene_from_mapping(data: Any, name: str = "scene", path: Path | None = None)
     return Scene(
         name=str(data.get("name", name)), tool=tool, input=inp, frame_dt=float(frame_dt),
         integrator=from_mapping(IntegratorSpec, data.get("integrator"), "integrator"),
+        guard=from_mapping(GuardParams, data.get("guard"), "guard"),
         effects=parse_effects(data.get("effects")), description=description, figure=figure, path=path,
     )
 

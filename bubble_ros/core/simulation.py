@@ -7,6 +7,7 @@ once after all effects are built) and a `droplets` pool (stepped here when there
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib
 import sys
@@ -20,8 +21,10 @@ from bubble_ros.core.errors import FilmError
 from bubble_ros.core.geometry import film_volumes, update_thickness, vertex_normals, voronoi_areas
 from bubble_ros.core.inertia import air_loaded_inv_mass
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.plausibility import FrameCheck, WandSpeedHistory, check_frame
 from bubble_ros.core.scene import IntegratorKind, Scene
-from bubble_ros.core.tools import WATER_DENSITY, Ring, Rope, SolutionControl, film_arrays, make_wire, slerp_on_loop
+from bubble_ros.core.tools import (WATER_DENSITY, Ring, Rope, SolutionControl, checked_control, film_arrays, make_wire,
+                                   slerp_on_loop)
 from bubble_ros.core.topology import append_film, compact, empty_model_state
 
 
@@ -54,13 +57,6 @@ def _load_integrate():
         raise FilmError(f"the film integrator module bubble_ros.core.integrate is not available: {exc}") from None
 
 
-def _vec3(name: str, value) -> np.ndarray:
-    a = np.asarray(value, dtype=np.float64).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise FilmError(f"control.{name} must be 3 finite numbers (m or m/s), got {value!r}")
-    return a
-
-
 class Simulation:
     """Advances all films of one scene by fixed frames of scene.frame_dt with stability-bounded substeps."""
 
@@ -74,7 +70,11 @@ class Simulation:
         self.model, self.state = empty_model_state()
         self.timings: dict[str, float] = {}
         self.counters: dict[str, int] = {"bubbles": 0, "films": 0, "compactions": 0, "spawn_failures": 0,
-                                         "bubbles_removed": 0, "substeps_clamped": 0}
+                                         "bubbles_removed": 0, "substeps_clamped": 0, "bursts": 0,
+                                         "guard_frames_redone": 0, "guard_films_burst": 0}
+        self.guard = scene.guard
+        self.last_check = FrameCheck(0.0, 0.0, True)
+        self._wand_speeds = WandSpeedHistory(self.guard.window_s, scene.frame_dt)
         self.substeps = 0
         self._last_film_end = -np.inf
         self._boundary_target = np.zeros((0, 3))
@@ -88,6 +88,8 @@ class Simulation:
                 raise FilmError(f"effect {name!r} is listed by scene {scene.name!r} but its module is "
                                 f"missing: {exc}") from None
         self._link_effects()
+        self._frame_effects = [e for _, e in self.effects if callable(getattr(e, "frame", None))]
+        self._substep_effects = [(n, e) for n, e in self.effects if getattr(e, "per_substep", True)]
         self._forces = np.zeros((self.model.n_particles, 3))
         self._implicit = scene.integrator.method is IntegratorKind.IMPLICIT
         if self._implicit and not any(hasattr(e, "jacobian") for _, e in self.effects):
@@ -106,17 +108,16 @@ class Simulation:
         return int(k[0]) if k.shape[0] else None
 
     def step(self, control: Control) -> None:
-        """Advance one frame of scene.frame_dt driven by the wand control."""
-        ctl = Control(left=_vec3("left", control.left), right=_vec3("right", control.right),
-                      left_velocity=_vec3("left_velocity", control.left_velocity),
-                      right_velocity=_vec3("right_velocity", control.right_velocity),
-                      left_tracked=bool(control.left_tracked), right_tracked=bool(control.right_tracked))
+        """Advance one frame of scene.frame_dt driven by the wand control (FilmError, state untouched, for a
+        non-finite or absurd control)."""
+        ctl = checked_control(control, self.tool)
         dt = self.scene.frame_dt
         timings: dict[str, float] = {}
         t0 = _time.perf_counter()
         if not self._seated:
             self._seat(ctl)
         self.wire.update(ctl, dt)
+        ctl = self._as_moved(ctl)
         self.solution.maybe_refill(ctl)
         t1 = _time.perf_counter()
         timings["wire"] = t1 - t0
@@ -130,17 +131,25 @@ class Simulation:
         for name, _ in self.effects:
             timings[name] = 0.0
         timings["integrate"] = 0.0
-        t_start = self.state.time
-        self._substeps(ctl, dt, timings)
+        self._frame_work(ctl, dt, timings)
+        bursting_before = self.state.film_state == FilmState.BURSTING
+        self._guarded_substeps(ctl, dt, timings)
+        self.counters["bursts"] += int(np.count_nonzero((self.state.film_state == FilmState.BURSTING)
+                                                        & ~bursting_before))
         b = self.model.boundary
         if b.shape[0]:
             self.state.x[b] = self._boundary_target
         self.state.film_age += dt
-        self.state.time = t_start + dt
-        if not np.all(np.isfinite(self.state.x)) or not np.all(np.isfinite(self.state.v)):
-            raise FilmError("film positions became non-finite; lower integrator.safety or the effect stiffness")
         timings["total"] = _time.perf_counter() - t0
         self.timings = timings
+
+    def _as_moved(self, ctl: Control) -> Control:
+        """The control with the wand velocities the wire really moved at this frame (the air follows the wire:
+        a tracking jump the tips catch up on at tool.max_tip_speed blows no faster than that)."""
+        if isinstance(self.wire, Rope):
+            return dataclasses.replace(ctl, left_velocity=self.wire.left_velocity.copy(),
+                                       right_velocity=self.wire.right_velocity.copy())
+        return dataclasses.replace(ctl, right_velocity=self.wire.velocity.copy())
 
     def snapshot(self) -> FilmSnapshot:
         """Float32/uint32 copies of the current film, wire and droplets."""
@@ -189,7 +198,96 @@ class Simulation:
             if pool is not None and hasattr(pool, "step"):
                 pool.step(dt)
 
-    def _substeps(self, ctl: Control, dt: float, timings: dict[str, float]) -> None:
+    def _frame_work(self, ctl: Control, dt: float, timings: dict[str, float]) -> None:
+        """Once per frame: reset the air velocity, then each effect's per-frame work (air, in scene order)."""
+        self.state.air_velocity = np.zeros((self.model.n_particles, 3))
+        for name, effect in self.effects:
+            if effect in self._frame_effects:
+                ta = _time.perf_counter()
+                effect.frame(self.model, self.state, ctl, dt)
+                timings[name] += _time.perf_counter() - ta
+
+    def _speed_limit(self, ctl: Control) -> float:
+        """Fastest plausible film particle this frame: speed_factor × recent wand/wire speed + speed_margin."""
+        b = self.model.boundary
+        wire_speed = float(np.linalg.norm(self.state.v[b], axis=1).max()) if b.shape[0] else 0.0
+        wands = [float(np.linalg.norm(vel)) for vel, on in ((ctl.left_velocity, ctl.left_tracked),
+                                                             (ctl.right_velocity, ctl.right_tracked)) if on]
+        recent = self._wand_speeds.push(max([wire_speed, *wands]))
+        return self.guard.speed_factor * recent + self.guard.speed_margin
+
+    def _check(self) -> FrameCheck:
+        m, s = self.model, self.state
+        return check_frame(s.x, s.v, m.inv_mass, s.alive, m.ring_ptr, m.ring_nbr, m.ring_rest)
+
+    def _guarded_substeps(self, ctl: Control, dt: float, timings: dict[str, float]) -> None:
+        """Substeps, then the plausibility guard: an implausible frame is redone with smaller steps from a
+        checkpoint, and a film still implausible then bursts; neither is ever published."""
+        t_start = self.state.time
+        limit = self._speed_limit(ctl)
+        guard = self.guard.enabled and self.model.n_particles > 0
+        saved = self._checkpoint() if guard else None
+        self._substeps(ctl, dt, timings)
+        self.state.time = t_start + dt
+        if saved is None:
+            if not (np.all(np.isfinite(self.state.x)) and np.all(np.isfinite(self.state.v))):
+                raise FilmError("film positions became non-finite; lower integrator.safety or enable the guard")
+            return
+        self.last_check = self._check()
+        if self.last_check.plausible(self.guard, limit):
+            return
+        self.counters["guard_frames_redone"] += 1
+        self._restore(saved)
+        saved = self._checkpoint()
+        self._substeps(ctl, dt, timings, refine=self.guard.redo_factor)
+        self.state.time = t_start + dt
+        self.last_check = self._check()
+        if self.last_check.plausible(self.guard, limit):
+            return
+        films = self._implausible_films(limit)
+        self._restore(saved)
+        self.state.time = t_start + dt
+        self._burst_films(films)
+        self.last_check = self._check()
+
+    def _checkpoint(self) -> tuple[State, list[Effect], dict[str, float]]:
+        """Deep copies of the evolving state and of the effects' own (the model is shared, never copied)."""
+        memo = {id(self.model): self.model}
+        return (copy.deepcopy(self.state, memo), copy.deepcopy([e for _, e in self.effects], memo),
+                dict(self.solution.__dict__))
+
+    def _restore(self, saved: tuple[State, list[Effect], dict[str, float]]) -> None:
+        state, effects, solution = saved
+        self.state = state
+        self.effects = [(name, e) for (name, _), e in zip(self.effects, effects)]
+        self._frame_effects = [e for _, e in self.effects if callable(getattr(e, "frame", None))]
+        self._substep_effects = [(n, e) for n, e in self.effects if getattr(e, "per_substep", True)]
+        self._link_effects()
+        self.solution.__dict__.update(solution)
+
+    def _implausible_films(self, limit: float) -> np.ndarray:
+        """Films holding a non-finite, too fast or over-stretched particle."""
+        m, s = self.model, self.state
+        with np.errstate(all="ignore"):
+            speed = np.linalg.norm(s.v, axis=1)
+            rows = np.repeat(np.arange(m.n_particles), np.diff(m.ring_ptr))
+            stretch = np.linalg.norm(s.x[m.ring_nbr] - s.x[rows], axis=1) / np.maximum(m.ring_rest, 1e-300)
+            bad = ~np.isfinite(s.x).all(axis=1) | ~np.isfinite(s.v).all(axis=1)
+            bad |= (m.inv_mass > 0.0) & s.alive & ~(speed <= limit)
+            over = ~(stretch <= self.guard.max_stretch) & s.alive[rows] & s.alive[m.ring_nbr]
+        bad[rows[over]] = True
+        return np.unique(m.film_of_vertex[bad & s.alive]) if bad.any() else np.zeros(0, np.int64)
+
+    def _burst_films(self, films: np.ndarray) -> None:
+        """The guard's last resort: the implausible films burst as a real film would (all their particles go)."""
+        s, m = self.state, self.model
+        for k in films:
+            s.alive[m.film_offsets[k]:m.film_offsets[k + 1]] = False
+            s.film_state[k] = FilmState.BURSTING
+            self.counters["guard_films_burst"] += 1
+
+    def _substeps(self, ctl: Control, dt: float, timings: dict[str, float], refine: int = 1) -> None:
+        """The frame's substeps: per-substep effects' forces, then the integrator (refine × the bound's count)."""
         model, state = self.model, self.state
         if model.n_particles == 0:
             self.substeps = 0
@@ -197,13 +295,13 @@ class Simulation:
             return
         spec = self.scene.integrator
         if self._implicit:
-            n = max(spec.implicit_substeps, 1)
+            n = max(spec.implicit_substeps, 1) * refine
             h = dt / n
         else:
-            omega_sq = float(sum(e.omega_sq_bound(model, state) for _, e in self.effects))
-            damping = float(max((e.damping_rate(model, state) for _, e in self.effects), default=0.0))
-            plan = self._integrate.substep_plan(dt, omega_sq, damping, spec.safety, spec.max_substeps)
-            n, h = max(int(plan.n), 1), float(plan.h)
+            omega_sq = float(sum(e.omega_sq_bound(model, state) for _, e in self._substep_effects))
+            damping = float(max((e.damping_rate(model, state) for _, e in self._substep_effects), default=0.0))
+            plan = self._integrate.substep_plan(dt, omega_sq, damping, spec.safety, spec.max_substeps * refine)
+            n, h = max(int(plan.n), 1) * refine, float(plan.h) / refine
             if plan.clamped:
                 # The bound asks for more than max_substeps: keep the stable step and let the film's
                 # dynamics lag this frame (n*h < dt of film time; the wire still reaches its target).
@@ -216,7 +314,7 @@ class Simulation:
         b_start = state.x[b].copy()
         for step in range(1, n + 1):
             f[:] = 0.0
-            for name, effect in self.effects:
+            for name, effect in self._substep_effects:
                 ta = _time.perf_counter()
                 effect.apply(model, state, ctl, f, h)
                 timings[name] += _time.perf_counter() - ta

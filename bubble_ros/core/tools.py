@@ -6,6 +6,10 @@ boundary k = 0..M on the strand from tip 0 to tip W/2 and M+1..2M-1 back, so pin
 """
 from __future__ import annotations
 
+import dataclasses
+import math
+import numbers
+import warnings
 from dataclasses import dataclass
 from enum import Enum
 
@@ -73,21 +77,295 @@ class ToolParams:
     floor_z: float = ranged(0.0, -100.0, 100.0)           # a bubble touching this height is removed, m
     air_mass: bool = False                                # add the entrained air to each particle's inertia (core/inertia.py)
     air_wavenumber: float = ranged(0.0, 0.0, 1e5)         # k of that air, 1/m; 0 = the mesh's shortest wave pi/dx_i
+    # wand input limits (checked_control) and how the wire follows the wands
+    workspace_radius: float = ranged(20.0, 1.0, 1e4)      # a wand farther than this from the origin is rejected, m
+    max_input_speed: float = ranged(1000.0, 1.0, 1e5)     # a wand velocity above this is rejected, m/s
+    max_rope_stretch: float = ranged(0.02, 0.0, 1.0)      # two-wand: tips at most wire_top_length x (1 + this) apart,
+    # and no rope segment longer than its rest length x (1 + this)
+    max_tip_speed: float = ranged(15.0, 0.1, 1000.0)      # wire tips (ring centre) move at most this fast to the wands,
+    # m/s: a tracking jump is caught up at this speed (2 m in ~0.13 s), an ordinary 10 m/s flick is followed exactly
+
+
+# ------------------------------------------------------------------------------------------ wand input
+
+_VECTOR_FIELDS = (("left", "m", "workspace_radius"), ("right", "m", "workspace_radius"),
+                  ("left_velocity", "m/s", "max_input_speed"), ("right_velocity", "m/s", "max_input_speed"))
+
+
+def _show(value: object) -> str:
+    """A short repr for error messages (never raises)."""
+    try:
+        text = repr(value)
+    except Exception:  # noqa: BLE001 - any object may be shown
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _norm3(a: np.ndarray) -> float:
+    """Euclidean norm of a finite (3,) vector without overflow (1e300 entries give ~1.7e300, not inf)."""
+    return math.hypot(*a.tolist())
+
+
+def _vector3(where: str, value: object) -> np.ndarray:
+    """A new float64 (3,) copy of value, or FilmError naming `where` (wrong type, shape, non-finite)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3,):
+        out = value.copy()                                  # the usual case, no conversion
+    else:
+        out = _converted3(where, value)
+    x, y, z = out.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise FilmError(f"{where} must be finite, got {out.tolist()}")
+    return out
+
+
+def _converted3(where: str, value: object) -> np.ndarray:
+    def bad() -> FilmError:
+        return FilmError(f"{where} must be 3 finite numbers, got {_show(value)}")
+
+    if value is None or isinstance(value, (str, bytes, bytearray)):
+        raise bad()
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a = np.asarray(value)
+            if a.dtype.kind == "O":
+                if not all(isinstance(e, numbers.Real) and not isinstance(e, (bool, np.bool_)) for e in a.flat):
+                    raise bad()
+            elif a.dtype.kind not in "iuf":
+                raise bad()
+            if a.shape != (3,):
+                raise FilmError(f"{where} must be 3 finite numbers (shape (3,)), got shape {a.shape}: "
+                                f"{_show(value)}")
+            return np.array(a, dtype=np.float64)
+    except FilmError:
+        raise
+    except Exception:  # noqa: BLE001 - whatever the input, the caller gets a FilmError
+        raise bad() from None
+
+
+def _positive_limit(params: object, name: str) -> float:
+    try:
+        value = float(getattr(params, name))
+    except Exception:  # noqa: BLE001
+        raise FilmError(f"tool.{name} must be a positive number, got {_show(params)}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise FilmError(f"tool.{name} = {value!r} must be a positive finite number")
+    return value
+
+
+def _bounded(where: str, a: np.ndarray, unit: str, params: object, name: str) -> np.ndarray:
+    """a unchanged, or FilmError if its norm exceeds tool.<name>."""
+    limit = _positive_limit(params, name)
+    size = _norm3(a)
+    if size > limit:
+        what = "from the world origin" if unit == "m" else "fast"
+        raise FilmError(f"{where} = {np.array2string(a, precision=4)} is {size:.4g} {unit} {what}, above "
+                        f"tool.{name} = {limit:g} {unit}")
+    return a
+
+
+def checked_control(control: Control, params: ToolParams) -> Control:
+    """A new Control of float64 (3,) arrays and bool flags, or FilmError naming the bad field.
+
+    Every field is checked, tracked or not: 3 finite numbers each, positions at most tool.workspace_radius
+    from the world origin, velocities at most tool.max_input_speed. Nothing is mutated; any input (None,
+    strings, wrong lengths, NaN, inf, 1e300, arrays of any dtype or shape) raises only FilmError.
+    """
+    values: dict[str, object] = {}
+    for name, unit, limit in _VECTOR_FIELDS:
+        try:
+            raw = getattr(control, name)
+        except Exception:  # noqa: BLE001
+            raise FilmError(f"control must be a Control with field {name!r}, got {_show(control)}") from None
+        values[name] = _bounded(f"control.{name}", _vector3(f"control.{name}", raw), unit, params, limit)
+    for name in ("left_tracked", "right_tracked"):
+        try:
+            raw = getattr(control, name)
+        except Exception:  # noqa: BLE001
+            raise FilmError(f"control must be a Control with field {name!r}, got {_show(control)}") from None
+        if not isinstance(raw, (bool, np.bool_)):
+            raise FilmError(f"control.{name} must be true or false, got {_show(raw)}")
+        values[name] = bool(raw)
+    return dataclasses.replace(control, **values) if isinstance(control, Control) else Control(**values)
+
+
+def _frame_dt(dt: object) -> float:
+    try:
+        if isinstance(dt, (str, bytes, bool, np.bool_)):
+            raise TypeError
+        value = float(dt)
+    except Exception:  # noqa: BLE001
+        raise FilmError(f"wire update dt must be a positive number of seconds, got {_show(dt)}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise FilmError(f"wire update dt = {value!r} must be a positive finite number of seconds")
+    return value
+
+
+def _start_point(params: ToolParams, name: str) -> np.ndarray:
+    """tool.left0 / tool.right0 as a checked float64 (3,) point inside the workspace."""
+    where = f"tool.{name}"
+    return _bounded(where, _vector3(where, getattr(params, name)), "m", params, "workspace_radius")
+
+
+def _toward(p: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
+    """The point at most `step` from p on the way to target (the projection of target on that ball)."""
+    d = target - p
+    dist = float(np.sqrt(d @ d))
+    return target.copy() if dist <= step else p + d * (step / dist)
+
+
+def _clamp_span(a: np.ndarray, b: np.ndarray, span: float) -> tuple[np.ndarray, np.ndarray]:
+    """a, b moved symmetrically towards their midpoint until at most `span` apart."""
+    d = b - a
+    dist = float(np.sqrt(d @ d))
+    if dist <= span:
+        return a.copy(), b.copy()
+    mid, half = 0.5 * (a + b), (0.5 * span / dist) * d
+    return mid - half, mid + half
+
+
+def _follow_pair(a: np.ndarray, b: np.ndarray, ta: np.ndarray, tb: np.ndarray, span: float,
+                 step: float) -> tuple[np.ndarray, np.ndarray]:
+    """New tips from tips a, b (at most span apart) towards targets ta, tb.
+
+    The targets are clamped to the span about their midpoint; each tip moves at most `step`. When one tip
+    lags (a tracking jump) the two moves could end farther apart than the span: alternating projections on
+    the span and on the two step balls fix that, and a final common back-off along the straight path from
+    (a, b) -- which is within the span, so the whole path is -- guarantees both bounds.
+    """
+    ta, tb = _clamp_span(ta, tb, span)
+    a1, b1 = _toward(a, ta, step), _toward(b, tb, step)
+    tol = span * (1.0 + 1e-12)
+    for _ in range(16):
+        d = b1 - a1
+        if float(np.sqrt(d @ d)) <= tol:
+            return a1, b1
+        a1, b1 = _clamp_span(a1, b1, span)
+        a1, b1 = _toward(a, a1, step), _toward(b, b1, step)
+    p, q = b - a, (b1 - b) - (a1 - a)
+    pp, pq, qq = float(p @ p), float(p @ q), float(q @ q)
+    disc = pq * pq - qq * (pp - span * span)
+    mu = 0.0 if (qq <= 0.0 or pp >= span * span) else min(1.0, max(0.0, (-pq + np.sqrt(max(disc, 0.0))) / qq))
+    return a + mu * (a1 - a), b + mu * (b1 - b)
 
 
 # ----------------------------------------------------------------------------------------------- wires
 
+LIMIT_ROUNDS = 32        # follow-the-leader rounds per strand and rope substep before the straight-chord blend,
+LIMIT_WORK = 2048        # ... fewer on long ropes: at most this many strand points x rounds (at least 4 rounds)
+LIMIT_SLACK = 1e-9       # a segment may exceed its limit by this fraction (rounding)
+
+
 @njit(cache=True)
-def _rope_substep(x, x_prev, rest, pin_b, pa, pb, g, h, damping, iterations):
-    """One Verlet substep of a closed rope with points 0 and pin_b pinned, then length projection sweeps."""
+def _limit_strand(x, limit, start, m, rounds, slack):
+    """Hold the segments of the strand of points (start + j) % n, j = 0..m (both ends pinned) within limit.
+
+    Does nothing while every segment s is within limit[s] x (1 + slack). Otherwise alternating
+    follow-the-leader passes: forward from the first pin each point is pulled to within its segment's limit
+    of the previous one (only if farther), then backward from the second pin. If `rounds` of these leave a
+    segment too long (a strand pulled nearly straight), the strand is blended towards the straight chord
+    between its pins (points spaced in proportion to the limits, so every segment is within its limit when
+    the pins are at most sum(limit) apart) just far enough. Returns 0 (within), 1 (passes) or 2 (blend).
+    """
+    n = x.shape[0]
+    for r in range(rounds + 1):
+        ok = True
+        for j in range(m):
+            i = (start + j) % n
+            k = (start + j + 1) % n
+            d0 = x[k, 0] - x[i, 0]
+            d1 = x[k, 1] - x[i, 1]
+            d2 = x[k, 2] - x[i, 2]
+            if d0 * d0 + d1 * d1 + d2 * d2 > (limit[i] * (1.0 + slack)) ** 2:
+                ok = False
+                break
+        if ok:
+            return 0 if r == 0 else 1
+        if r == rounds:
+            break
+        for j in range(1, m):                      # forward: point j follows point j-1 over segment j-1
+            i = (start + j) % n
+            p = (start + j - 1) % n
+            d0 = x[i, 0] - x[p, 0]
+            d1 = x[i, 1] - x[p, 1]
+            d2 = x[i, 2] - x[p, 2]
+            length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if length > limit[p]:
+                f = limit[p] / length
+                x[i, 0] = x[p, 0] + f * d0
+                x[i, 1] = x[p, 1] + f * d1
+                x[i, 2] = x[p, 2] + f * d2
+        for j in range(m - 1, 0, -1):              # backward: point j follows point j+1 over segment j
+            i = (start + j) % n
+            q = (start + j + 1) % n
+            d0 = x[i, 0] - x[q, 0]
+            d1 = x[i, 1] - x[q, 1]
+            d2 = x[i, 2] - x[q, 2]
+            length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if length > limit[i]:
+                f = limit[i] / length
+                x[i, 0] = x[q, 0] + f * d0
+                x[i, 1] = x[q, 1] + f * d1
+                x[i, 2] = x[q, 2] + f * d2
+    # straight chord s_j = A + (sum of limits before j / sum of limits) (B - A): blend x towards it by the
+    # smallest lam in [0, 1] that brings every segment within its limit (each segment's bound is convex in lam)
+    a = (start) % n
+    b = (start + m) % n
+    total = 0.0
+    for j in range(m):
+        total += limit[(start + j) % n]
+    ch0 = (x[b, 0] - x[a, 0]) / total
+    ch1 = (x[b, 1] - x[a, 1]) / total
+    ch2 = (x[b, 2] - x[a, 2]) / total
+    lam = 0.0
+    for j in range(m):
+        i = (start + j) % n
+        k = (start + j + 1) % n
+        d0 = x[k, 0] - x[i, 0]
+        d1 = x[k, 1] - x[i, 1]
+        d2 = x[k, 2] - x[i, 2]
+        c2 = (limit[i] * (1.0 - 1e-12)) ** 2
+        dd = d0 * d0 + d1 * d1 + d2 * d2
+        if dd <= c2:
+            continue
+        e0 = limit[i] * ch0 - d0
+        e1 = limit[i] * ch1 - d1
+        e2 = limit[i] * ch2 - d2
+        ee = e0 * e0 + e1 * e1 + e2 * e2
+        de = d0 * e0 + d1 * e1 + d2 * e2
+        disc = de * de - ee * (dd - c2)
+        root = 1.0 if (ee <= 0.0 or disc < 0.0) else (-de - np.sqrt(disc)) / ee
+        lam = max(lam, min(1.0, max(0.0, root)))
+    cum = 0.0
+    for j in range(1, m):
+        cum += limit[(start + j - 1) % n]
+        i = (start + j) % n
+        x[i, 0] += lam * (x[a, 0] + cum * ch0 - x[i, 0])
+        x[i, 1] += lam * (x[a, 1] + cum * ch1 - x[i, 1])
+        x[i, 2] += lam * (x[a, 2] + cum * ch2 - x[i, 2])
+    return 2
+
+
+@njit(cache=True)
+def _rope_substep(x, x_prev, rest, limit, pin_b, pa, pb, g, h, damping, iterations, rounds, slack, max_step):
+    """One Verlet substep of a closed rope with points 0 and pin_b pinned, length projection sweeps, then
+    the stretch limit (segment s at most limit[s]) on both strands. A free point's Verlet velocity is
+    capped at max_step/h (the air's drag on a wet rope: it cannot whip faster than the tips move)."""
     n = x.shape[0]
     for i in range(n):
         if i == 0 or i == pin_b:
             continue
-        for c in range(3):
-            xi = x[i, c]
-            x[i, c] = xi + (xi - x_prev[i, c]) * (1.0 - damping) + g[c] * h * h
-            x_prev[i, c] = xi
+        d0 = (x[i, 0] - x_prev[i, 0]) * (1.0 - damping) + g[0] * h * h
+        d1 = (x[i, 1] - x_prev[i, 1]) * (1.0 - damping) + g[1] * h * h
+        d2 = (x[i, 2] - x_prev[i, 2]) * (1.0 - damping) + g[2] * h * h
+        step = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        scale = max_step / step if step > max_step else 1.0
+        x_prev[i, 0] = x[i, 0]
+        x_prev[i, 1] = x[i, 1]
+        x_prev[i, 2] = x[i, 2]
+        x[i, 0] += scale * d0
+        x[i, 1] += scale * d1
+        x[i, 2] += scale * d2
     for c in range(3):
         x_prev[0, c] = pa[c]
         x_prev[pin_b, c] = pb[c]
@@ -114,6 +392,9 @@ def _rope_substep(x, x_prev, rest, pin_b, pa, pb, g, h, damping, iterations):
             x[j, 0] -= wj * corr * d0
             x[j, 1] -= wj * corr * d1
             x[j, 2] -= wj * corr * d2
+    top = _limit_strand(x, limit, 0, pin_b, rounds, slack)
+    bottom = _limit_strand(x, limit, pin_b, n - pin_b, rounds, slack)
+    return max(top, bottom)
 
 
 def _parabola(a: np.ndarray, b: np.ndarray, sag: float, k: int) -> np.ndarray:
@@ -145,17 +426,26 @@ def _sag_for_length(a: np.ndarray, b: np.ndarray, length: float, k: int) -> floa
 
 
 class Rope:
-    """Two-wand wire: a closed rope, points 0 and W/2 pinned to the left and right wand tips, fixed segment lengths."""
+    """Two-wand wire: a closed rope, points 0 and W/2 pinned to the left and right wand tips, fixed segment lengths.
+
+    The tips follow the wands at most tool.max_tip_speed and at most `max_span` = wire_top_length x
+    (1 + max_rope_stretch) apart; no segment gets longer than its rest length x (1 + max_rope_stretch).
+    `left_velocity` / `right_velocity` (`tip_velocity()`) are the tips' velocities over the last frame and
+    `point_velocity` (W,3) every wire point's (the hanging strand can whip faster than the tips).
+    """
 
     def __init__(self, params: ToolParams) -> None:
         w = params.wire_points + params.wire_points % 2
         self.params = params
         self.half = w // 2
-        left, right = np.array(params.left0, float), np.array(params.right0, float)
+        self.max_span = float(params.wire_top_length) * (1.0 + float(params.max_rope_stretch))
+        left, right = _clamp_span(_start_point(params, "left0"), _start_point(params, "right0"), self.max_span)
         span = np.array([params.wire_top_length, 0.0, 0.0])
         bottom_len = _polyline_length(_parabola(np.zeros(3), span, params.wire_height, self.half))
         self.rest = np.concatenate([np.full(self.half, params.wire_top_length / self.half),
                                     np.full(self.half, bottom_len / self.half)])
+        self.limit = self.rest * (1.0 + float(params.max_rope_stretch))
+        self.limit_rounds = int(min(LIMIT_ROUNDS, max(4, LIMIT_WORK // self.half)))
         fine = 8 * self.half
         top = _resample(_parabola(left, right, _sag_for_length(left, right, params.wire_top_length, fine), fine),
                         self.half)
@@ -163,65 +453,122 @@ class Rope:
         self.points = np.ascontiguousarray(np.concatenate([top, bottom[1:-1]]))
         self.prev = self.points.copy()
         self.left, self.right = left, right
+        self.left_velocity, self.right_velocity = np.zeros(3), np.zeros(3)
+        self.point_velocity = np.zeros_like(self.points)
         rest_control = Control(left=left, right=right)
         for _ in range(SETTLE_FRAMES):
             self.update(rest_control, 0.02)
         self.prev[:] = self.points
+        self.left_velocity, self.right_velocity = np.zeros(3), np.zeros(3)
+        self.point_velocity = np.zeros_like(self.points)
 
     def update(self, control: Control, dt: float) -> None:
-        """Advance the rope one frame, its tips moving linearly to the tracked wand positions."""
-        left = np.asarray(control.left, float) if control.left_tracked else self.left
-        right = np.asarray(control.right, float) if control.right_tracked else self.right
-        n = self.params.rope_substeps
+        """Advance the rope one frame, its tips moving linearly towards the tracked wand positions.
+
+        The control is checked first (checked_control); on a FilmError nothing changes. An untracked wand's
+        tip holds. The tip targets are clamped to `max_span` about their midpoint and each tip moves at most
+        tool.max_tip_speed x dt, so a tracking jump is caught up over a few frames instead of yanking the rope.
+        """
+        ctl = checked_control(control, self.params)
+        dt = _frame_dt(dt)
+        p = self.params
+        target_left = ctl.left if ctl.left_tracked else self.left
+        target_right = ctl.right if ctl.right_tracked else self.right
+        left, right = _follow_pair(self.left, self.right, target_left, target_right, self.max_span,
+                                   float(p.max_tip_speed) * dt)
+        points, prev = self.points.copy(), self.prev.copy()
+        n = p.rope_substeps
         h = dt / n
         for s in range(1, n + 1):
             t = s / n
-            _rope_substep(self.points, self.prev, self.rest, self.half, (1 - t) * self.left + t * left,
-                          (1 - t) * self.right + t * right, GRAVITY, h, self.params.rope_damping,
-                          self.params.rope_iterations)
-        self.left, self.right = left.copy(), right.copy()
+            _rope_substep(points, prev, self.rest, self.limit, self.half, (1 - t) * self.left + t * left,
+                          (1 - t) * self.right + t * right, GRAVITY, h, p.rope_damping, p.rope_iterations,
+                          self.limit_rounds, LIMIT_SLACK, float(p.max_tip_speed) * h)
+        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(prev))):
+            raise FilmError("the rope became non-finite; its state is left as it was")
+        self.point_velocity = (points - self.points) / dt
+        self.points[:] = points
+        self.prev[:] = prev
+        self.left_velocity, self.right_velocity = (left - self.left) / dt, (right - self.right) / dt
+        self.left, self.right = left, right
+
+    def tip_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Velocities (m/s) of the left and right tips over the last frame (at most tool.max_tip_speed)."""
+        return self.left_velocity.copy(), self.right_velocity.copy()
 
     def tip_distance(self) -> float:
         return float(np.linalg.norm(self.right - self.left))
 
 
 class Ring:
-    """Single-wand wire: a rigid ring of fixed radius centred on the right wand tip, turned towards its motion."""
+    """Single-wand wire: a rigid ring of fixed radius centred on the right wand tip, turned towards its motion.
+
+    The centre follows the wand at most tool.max_tip_speed. `velocity` is the centre's velocity this frame:
+    the wand's reported velocity (its magnitude capped at max_tip_speed) while the ring is on the wand, the
+    catch-up velocity while it is still catching up on a tracking jump, zero while untracked.
+    `point_velocity` (W,3) is every ring point's velocity over the last frame (the turning included).
+    """
 
     def __init__(self, params: ToolParams) -> None:
         w = params.wire_points + params.wire_points % 2
         self.params = params
         self.half = w // 2
         self.theta = 2.0 * np.pi * np.arange(w) / w
-        self.center = np.array(params.right0, float)
+        self.center = _start_point(params, "right0")
         self.normal = _unit(np.array(params.ring_normal0, float), "tool.ring_normal0")
         self.e1 = _perpendicular(self.normal)
         self.velocity = np.zeros(3)
         self.points = self._points()
+        self.point_velocity = np.zeros_like(self.points)
 
-    def _points(self) -> np.ndarray:
-        e2 = np.cross(self.normal, self.e1)
+    def _points(self, center: np.ndarray | None = None, normal: np.ndarray | None = None,
+                e1: np.ndarray | None = None) -> np.ndarray:
+        center = self.center if center is None else center
+        normal = self.normal if normal is None else normal
+        e1 = self.e1 if e1 is None else e1
+        e2 = np.cross(normal, e1)
         r = self.params.ring_radius
-        return np.ascontiguousarray(self.center + r * (np.cos(self.theta)[:, None] * self.e1
-                                                       + np.sin(self.theta)[:, None] * e2))
+        return np.ascontiguousarray(center + r * (np.cos(self.theta)[:, None] * e1
+                                                  + np.sin(self.theta)[:, None] * e2))
 
     def update(self, control: Control, dt: float) -> None:
-        """Move the ring to the right wand; above ring_follow_speed its normal eases towards the motion."""
-        if control.right_tracked:
-            self.center = np.asarray(control.right, float).copy()
-            self.velocity = np.asarray(control.right_velocity, float).copy()
-        else:
-            self.velocity = np.zeros(3)
-        speed = float(np.linalg.norm(self.velocity))
+        """Move the ring towards the right wand; above ring_follow_speed its normal eases towards the motion.
+
+        The control is checked first (checked_control); on a FilmError nothing changes.
+        """
+        ctl = checked_control(control, self.params)
+        dt = _frame_dt(dt)
+        vmax = float(self.params.max_tip_speed)
+        center, velocity = self.center, np.zeros(3)
+        if ctl.right_tracked:
+            center = _toward(self.center, ctl.right, vmax * dt)
+            if np.array_equal(center, ctl.right):
+                velocity = ctl.right_velocity
+                speed = _norm3(velocity)
+                if speed > vmax:
+                    velocity = velocity * (vmax / speed)
+            else:
+                velocity = (center - self.center) / dt
+        normal = self.normal
+        speed = float(np.linalg.norm(velocity))
         if speed > max(self.params.ring_follow_speed, 1e-9):
-            target = self.velocity / speed
-            if np.dot(target, self.normal) < 0.0:
+            target = velocity / speed
+            if np.dot(target, normal) < 0.0:
                 target = -target
             a = 1.0 - np.exp(-self.params.ring_turn_rate * dt)
-            self.normal = _unit(self.normal + a * (target - self.normal), "ring normal")
-        e1 = self.e1 - np.dot(self.e1, self.normal) * self.normal
-        self.e1 = _unit(e1, "ring frame") if np.linalg.norm(e1) > 1e-6 else _perpendicular(self.normal)
-        self.points = self._points()
+            normal = _unit(normal + a * (target - normal), "ring normal")
+        e1 = self.e1 - np.dot(self.e1, normal) * normal
+        e1 = _unit(e1, "ring frame") if np.linalg.norm(e1) > 1e-6 else _perpendicular(normal)
+        points = self._points(center, normal, e1)
+        if not np.all(np.isfinite(points)):
+            raise FilmError("the ring became non-finite; its state is left as it was")
+        self.point_velocity = (points - self.points) / dt
+        self.center, self.velocity, self.normal, self.e1 = center.copy(), velocity.copy(), normal, e1
+        self.points = points
+
+    def tip_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity (m/s) of the ring centre this frame, for both tips (the ring's turning not included)."""
+        return self.velocity.copy(), self.velocity.copy()
 
     def through_plane_speed(self) -> float:
         return abs(float(np.dot(self.velocity, self.normal)))

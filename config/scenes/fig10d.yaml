@@ -7,11 +7,12 @@ description: 'Sudden twisted redirections: the film bursts (9252), self-collisio
 tool: {kind: two_wand, particles: 9252, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03}
 input: {source: twisted_redirections, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
-integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # exact-ish lambda_max: docs/integration.md
+integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md
 effects:
-  surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07, bound: power}
+  surface_tension: {w_E: 12.3, w_e: 0.03, kd: 1.0e-07, bound: gershgorin}
   gravity: {}
   air_drag: {rate: 5.0}
+  air_inflow: {h_wire: 0.6, area_wm: 0.5}
   air_transfer: {lambda_air: 0.6, h_wire: 0.6, area_wm: 0.5}
   air_pressure: {form: paper}
   drainage: {sticky: 25.0}

@@ -1,10 +1,11 @@
-"""Air inflow from the two wands (paper Eq. 5–6) and its direct force on the film (second term of Eq. 9).
+"""Air inflow from the two wands (paper Eq. 5–6), as the velocity of the air at the film (Eq. 9, second term).
 
-air_i = −V_wm · max(cos θ, 0) · (v_L/(d_L + 1) + v_R/(d_R + 1)),  V_wm = H_wire · Area_wm,
-θ the angle between the wand velocities (cos θ := 1 when one wand is still, so a single moving wand
-blows; an untracked wand has zero velocity), distances in metres. The force is
-f_i = gain · A_i · proj_n_i(air_i) (AREA weighting, so the push is resolution independent) or, as the
-paper, gain · proj_n_i(air_i) per particle (PARTICLE). It acts on free particles of attached films only.
+air_i = −gain · V_wm · max(cos θ, 0) · (v_L/(d_L + 1) + v_R/(d_R + 1)),  V_wm = H_wire · Area_wm (m³,
+read per unit volume), θ the angle between the wand velocities (cos θ := 1 when one wand is still, so a
+single moving wand blows; an untracked wand has zero velocity), distances in metres. The paper pushes the
+film with proj_n(air_i) as a force; here air_i is the air's velocity at particle i (capped at the
+fastest wand speed, since the air the wands drag cannot outrun them), added once per frame into
+`state.air_velocity` of the free particles of attached films; air_drag drags the film toward it.
 """
 from __future__ import annotations
 
@@ -16,15 +17,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from bubble_ros.core.effects.film_kernels import (check_range, frame_area_vectors, normal_projection_force, parse_enum,
-                                                  reject_unknown)
+from bubble_ros.core.effects.film_kernels import check_range, parse_enum, reject_unknown
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
-
-
-class ForceWeighting(Enum):
-    AREA = "area"            # f = gain · A_i · proj_n air   (gain in Pa per unit air)
-    PARTICLE = "particle"    # f = gain · proj_n air         (gain in N per unit air, paper)
 
 
 class InflowTarget(Enum):
@@ -34,20 +29,19 @@ class InflowTarget(Enum):
 
 @dataclass(frozen=True)
 class Params:
-    """H_wire (m), Area_wm (m²), force gain, weighting and target of the direct inflow force."""
+    """H_wire (m), Area_wm (m²), a dimensionless gain on the inflow air, and which particles feel it."""
 
     h_wire: float = 0.5
     area_wm: float = 0.5
-    gain: float = 0.1
-    weighting: ForceWeighting = ForceWeighting.AREA
+    gain: float = 1.0
     target: InflowTarget = InflowTarget.ALL
 
     def __post_init__(self) -> None:
         check_range("air_inflow.h_wire", self.h_wire, 0.01, 5.0)
         check_range("air_inflow.area_wm", self.area_wm, 1e-3, 20.0)
-        check_range("air_inflow.gain", self.gain, 0.0, 1e4)
-        if not isinstance(self.weighting, ForceWeighting) or not isinstance(self.target, InflowTarget):
-            raise FilmError("air_inflow.weighting/target must be ForceWeighting/InflowTarget members")
+        check_range("air_inflow.gain", self.gain, 0.0, 10.0)
+        if not isinstance(self.target, InflowTarget):
+            raise FilmError("air_inflow.target must be an InflowTarget member")
 
     @property
     def v_wm(self) -> float:
@@ -68,8 +62,9 @@ def wand_gate(control: Control) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 @njit(cache=True)
-def inflow_air(x, indices, left, right, vl, vr, scale, out):
-    """out_k = scale · (v_L/(|x_i − L| + 1) + v_R/(|x_i − R| + 1)) for i = indices[k] (Eq. 5 with scale = −V_wm·max(cos θ,0))."""
+def inflow_air(x, indices, left, right, vl, vr, scale, cap, out):
+    """out_k = scale · (v_L/(|x_i − L| + 1) + v_R/(|x_i − R| + 1)) for i = indices[k] (Eq. 5 with
+    scale = −V_wm·max(cos θ,0)), its magnitude capped at `cap` (m/s)."""
     for k in range(indices.shape[0]):
         i = indices[k]
         dl = math.sqrt((x[i, 0] - left[0]) ** 2 + (x[i, 1] - left[1]) ** 2 + (x[i, 2] - left[2]) ** 2)
@@ -78,6 +73,10 @@ def inflow_air(x, indices, left, right, vl, vr, scale, out):
         wr = scale / (dr + 1.0)
         for d in range(3):
             out[k, d] = wl * vl[d] + wr * vr[d]
+        speed = math.sqrt(out[k, 0] ** 2 + out[k, 1] ** 2 + out[k, 2] ** 2)
+        if speed > cap:
+            for d in range(3):
+                out[k, d] *= cap / speed
 
 
 def end_particles(model: Model) -> np.ndarray:
@@ -89,9 +88,10 @@ def end_particles(model: Model) -> np.ndarray:
 
 
 class AirInflowEffect:
-    """Direct push of the wand-driven air on the film's normals (Eq. 5, 6, 9 second term)."""
+    """The wand-driven air at the film (Eq. 5, 6): written per frame into state.air_velocity, no force of its own."""
 
     name = "air_inflow"
+    per_substep = False
 
     def __init__(self, params: Params, model: Model) -> None:
         self.params = params
@@ -100,29 +100,29 @@ class AirInflowEffect:
     def rebuild(self, model: Model) -> None:
         n = model.n_particles
         self._all = np.arange(n, dtype=np.int64)
-        self.air = np.zeros((n, 3))                  # last Eq. 5 air per particle (for diagnostics)
-        self._area_vec = np.empty((n, 3))
-        self._area = np.empty(n)
+        self.air = np.zeros((n, 3))                  # last Eq. 5 air per particle, m/s (diagnostics)
         target = end_particles(model) if self.params.target is InflowTarget.END_PARTICLES else model.inv_mass > 0.0
         self._target = target
 
-    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
-        """Add gain · w_i · proj_n(air_i) on free particles of attached films."""
+    def frame(self, model: Model, state: State, control: Control, dt: float) -> None:
+        """Add the Eq. 5 air (capped at the fastest wand speed) to the free particles of attached films."""
         p = self.params
         vl, vr, gate = wand_gate(control)
         attached = state.film_state == np.uint8(FilmState.ATTACHED)
         if gate == 0.0 or (not vl.any() and not vr.any()) or p.gain == 0.0 or not attached.any():
             self.air[:] = 0.0
             return
+        cap = max(float(np.linalg.norm(vl)), float(np.linalg.norm(vr)))
         inflow_air(state.x, self._all, np.asarray(control.left, dtype=np.float64),
-                   np.asarray(control.right, dtype=np.float64), vl, vr, -p.v_wm * gate, self.air)
-        mask = self._target & attached[model.film_of_vertex]
-        frame_area_vectors(model, state, self._area_vec, self._area)
-        normal_projection_force(self._area_vec, self.air, state.alive, p.gain,
-                                p.weighting is ForceWeighting.AREA, mask, forces)
+                   np.asarray(control.right, dtype=np.float64), vl, vr, -p.gain * p.v_wm * gate, cap, self.air)
+        mask = self._target & attached[model.film_of_vertex] & state.alive
+        state.air_velocity[mask] += self.air[mask]
+
+    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+        """No force: air_drag turns the air velocity into the film's motion."""
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
-        return 0.0       # a follower load: no stiffness of its own
+        return 0.0
 
     def damping_rate(self, model: Model, state: State) -> float:
         return 0.0
@@ -132,8 +132,6 @@ def parse_common(effect: str, params: dict, fields: set[str]) -> dict[str, Any]:
     """Reject unknown keys and convert enum names for the air effects."""
     reject_unknown(effect, params, fields)
     prm: dict[str, Any] = dict(params)
-    if "weighting" in prm:
-        prm["weighting"] = parse_enum(f"{effect}.weighting", prm["weighting"], ForceWeighting)
     if "target" in prm:
         prm["target"] = parse_enum(f"{effect}.target", prm["target"], InflowTarget)
     return prm

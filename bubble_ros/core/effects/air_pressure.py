@@ -1,7 +1,8 @@
 """Air pressure inside closed bubbles (paper Eq. 10–11, Boyle's law), in two forms (`PressureForm`).
 
-- PAPER: f_i = gain · (P_cur/P0) · w_i · proj_n_i(air_i^f), P_cur = P0·V0/V_cur (Eq. 11, P0 = 1.01 kPa):
-  the transferred air (state.air) scaled by how compressed the bubble is. No stiffness of its own.
+- PAPER: the bubble's circulating air (state.air, from air_transfer) scaled by how compressed the bubble
+  is, gain · (P_cur/P0) · air_i^f with P_cur = P0·V0/V_cur (Eq. 10–11, P0 = 1.01 kPa), is added once per
+  frame to `state.air_velocity`; air_drag drags the film toward it. No force or stiffness of its own.
 - PHYSICAL: the gas obeys P·V = P_in0·V0 with P_in0 = P_atm + 4γ/R0 (Young–Laplace at pinch-off),
   and f_i = (P − P_atm) · ∂V/∂x_i, ∂V/∂x_i = (1/3)Σ_t A_t n_t (exact on a closed mesh, outward).
   Its stiffness dP/dV = −P/V is a rank-one term: ω² ≤ (P/V)·Σ_i |∂V/∂x_i|²/m_i (+ |ΔP| geometric term),
@@ -17,8 +18,8 @@ from enum import Enum
 import numpy as np
 from numba import njit
 
-from bubble_ros.core.effects.film_kernels import (check_range, film_signed_volumes, frame_area_vectors, normal_projection_force,
-                                                  parse_enum, reject_unknown, vertex_area_vectors)
+from bubble_ros.core.effects.film_kernels import (check_range, film_signed_volumes, parse_enum, reject_unknown,
+                                                  vertex_area_vectors)
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
 
@@ -35,7 +36,7 @@ class Params:
     """Form, gain of the paper form, atmospheric pressure (Pa) and surface tension γ (N/m) of the physical form."""
 
     form: PressureForm = PressureForm.PAPER
-    gain: float = 0.1
+    gain: float = 1.0
     p0: float = PAPER_P0
     atmospheric_pressure: float = 101325.0
     gamma: float = 0.03
@@ -43,7 +44,7 @@ class Params:
     def __post_init__(self) -> None:
         if not isinstance(self.form, PressureForm):
             raise FilmError("air_pressure.form must be a PressureForm member")
-        check_range("air_pressure.gain", self.gain, 0.0, 1e4)
+        check_range("air_pressure.gain", self.gain, 0.0, 10.0)
         check_range("air_pressure.p0", self.p0, 1.0, 2e5)
         check_range("air_pressure.atmospheric_pressure", self.atmospheric_pressure, 10.0, 2e5)
         check_range("air_pressure.gamma", self.gamma, 0.0, 0.08)
@@ -121,34 +122,43 @@ class AirPressureEffect:
         p_in0 = p.atmospheric_pressure + 4.0 * p.gamma / np.maximum(r0, 1e-12)
         return p_in0 * volume0 / np.maximum(volume, 1e-300)
 
-    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
-        """Add the pressure force on every live particle of a closed bubble."""
+    @property
+    def per_substep(self) -> bool:
+        """The physical Boyle force acts every substep; the paper form only sets the air once per frame."""
+        return self.params.form is PressureForm.PHYSICAL
+
+    def frame(self, model: Model, state: State, control: Control, dt: float) -> None:
+        """Paper form: add gain · (P_cur/P0) · air to the air velocity of every live bubble particle."""
         p = self.params
-        if not (state.film_state == np.uint8(FilmState.BUBBLE)).any():
+        if p.form is not PressureForm.PAPER or not (state.film_state == np.uint8(FilmState.BUBBLE)).any():
+            return
+        bubble, volume, _ = self._bubbles_and_volumes(model, state)
+        self.volumes[:] = volume
+        if not bubble.any():
+            return
+        p_cur = np.where(bubble, p.p0 * state.film_volume0 / np.maximum(volume, 1e-300), 0.0)
+        self.pressures[:] = p_cur
+        scale = np.where(bubble, p.gain * p_cur / p.p0, 0.0)[model.film_of_vertex]
+        mask = (scale > 0.0) & state.alive
+        state.air_velocity[mask] += scale[mask, None] * state.air[mask]
+
+    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+        """Physical form: add the Boyle pressure force on every live particle of a closed bubble."""
+        p = self.params
+        if p.form is PressureForm.PAPER or not (state.film_state == np.uint8(FilmState.BUBBLE)).any():
             return
         bubble, volume, sign = self._bubbles_and_volumes(model, state)
         self.volumes[:] = volume
         if not bubble.any():
             return
         v0 = state.film_volume0
-        if p.form is PressureForm.PAPER:
-            frame_area_vectors(model, state, self._area_vec, self._area)
-            p_cur = np.where(bubble, p.p0 * v0 / np.maximum(volume, 1e-300), 0.0)
-            self.pressures[:] = p_cur
-            mask = bubble[model.film_of_vertex]
-            # per-particle gain · P_cur/P0, so gain keeps the meaning it has in air_transfer
-            for f in np.flatnonzero(bubble):
-                sel = mask & (model.film_of_vertex == f)
-                normal_projection_force(self._area_vec, state.air, state.alive, p.gain * p_cur[f] / p.p0,
-                                        True, sel, forces)
-        else:
-            # the stiff Boyle term needs V and ∂V/∂x of this substep, not of the frame start
-            vertex_area_vectors(state.x, model.triangles, model.vt_ptr, model.vt_tri, state.alive,
-                                self._area_vec, self._area)
-            p_in = np.where(bubble, self.gas_pressure(v0, volume), 0.0)
-            self.pressures[:] = p_in
-            delta_p = np.where(bubble, p_in - p.atmospheric_pressure, 0.0)
-            pressure_forces(self._area_vec, model.film_of_vertex, state.alive, delta_p, sign, forces)
+        # the stiff Boyle term needs V and ∂V/∂x of this substep, not of the frame start
+        vertex_area_vectors(state.x, model.triangles, model.vt_ptr, model.vt_tri, state.alive,
+                            self._area_vec, self._area)
+        p_in = np.where(bubble, self.gas_pressure(v0, volume), 0.0)
+        self.pressures[:] = p_in
+        delta_p = np.where(bubble, p_in - p.atmospheric_pressure, 0.0)
+        pressure_forces(self._area_vec, model.film_of_vertex, state.alive, delta_p, sign, forces)
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
         """Physical form: the Boyle volume stiffness; paper form adds none."""

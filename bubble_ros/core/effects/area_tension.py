@@ -27,6 +27,7 @@ from bubble_ros.core.integrate import SpringJacobian
 from bubble_ros.core.model import Control, Model, State
 
 MIN_SINE = 1.0e-6   # floor of sin(angle) in the cotangent bound, so a degenerate triangle stays finite
+SLIVER_SINE = 0.05   # frozen weights: twice-area floor / longest edge², so a sliver's weights stay bounded
 
 
 class AreaForm(Enum):
@@ -43,9 +44,10 @@ class Params:
     gamma: float = 0.03                          # [0.02, 0.08] N/m per surface; film tension 2 gamma
     form: AreaForm = AreaForm.FROZEN_COTANGENT
     refresh_s: float = 0.1                       # [1e-6, 1] s between cotangent-weight refreshes
+    sliver_sine: float = SLIVER_SINE             # [1e-6, 0.5] frozen weights: slivers below this sine are softened
 
     def __post_init__(self) -> None:
-        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0)):
+        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0), ("sliver_sine", 1e-6, 0.5)):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not np.isfinite(value) or not low <= value <= high:
                 raise FilmError(f"area_tension.{name} = {value!r} outside [{low:g}, {high:g}]")
@@ -140,24 +142,53 @@ def area_omega_sq(x, triangles, vt_ptr, vt_tri, gamma, inv_mass):  # pragma: no 
     return row.max() if n > 0 else 0.0
 
 
+@njit(cache=True, inline="always")
+def _tri_cot(px, py, pz, qx, qy, qz, lmax2, floor):  # pragma: no cover - numba
+    """cot of the angle between p and q, |p x q| (twice the triangle's area) floored at floor * lmax2."""
+    dot = px * qx + py * qy + pz * qz
+    cx = py * qz - pz * qy
+    cy = pz * qx - px * qz
+    cz = px * qy - py * qx
+    cross = np.sqrt(cx * cx + cy * cy + cz * cz)
+    return dot / max(cross, floor * lmax2, 1e-300)
+
+
 @njit(cache=True, parallel=True)
-def cotangent_ring_stiffness(x, triangles, vt_ptr, vt_tri, ring_ptr, ring_nbr, gamma):  # pragma: no cover
-    """Per CSR entry k_ij = max(γ (cot a_ij + cot b_ij), 0): zero-rest springs with -2γ∇A's Laplacian."""
+def cotangent_ring_stiffness(x, triangles, vt_ptr, vt_tri, ring_ptr, ring_nbr, gamma,
+                             floor=SLIVER_SINE):  # pragma: no cover - numba
+    """Per CSR entry k_ij = γ (cot a_ij + cot b_ij), signed: zero-rest springs with -2γ∇A's Laplacian.
+
+    Negative weights (obtuse, non-Delaunay corners) are kept: they balance the large positive weights of a
+    needle's small angles, and the cotangent Laplacian of any triangulation is positive semidefinite (its
+    energy is Σ_t A_t |∇u|²), so the frozen springs stay passive. A sliver whose twice-area is below
+    floor × (its longest edge)² has all three of its cotangents divided by that floor instead: the triangle's
+    weights are scaled down together, which keeps its 3×3 block semidefinite (Σ cot cot = 1 per triangle)
+    and its stiffness bounded (|cot| ≤ 1/floor), at the price of less tension in such slivers.
+    """
     k = np.zeros(ring_nbr.shape[0])
     for i in prange(ring_ptr.shape[0] - 1):
         for q in range(vt_ptr[i], vt_ptr[i + 1]):
             b, c = _corner(triangles, vt_tri[q], i)
-            cot_c = _cot(x[i, 0] - x[c, 0], x[i, 1] - x[c, 1], x[i, 2] - x[c, 2],
-                         x[b, 0] - x[c, 0], x[b, 1] - x[c, 1], x[b, 2] - x[c, 2])
-            cot_b = _cot(x[i, 0] - x[b, 0], x[i, 1] - x[b, 1], x[i, 2] - x[b, 2],
-                         x[c, 0] - x[b, 0], x[c, 1] - x[b, 1], x[c, 2] - x[b, 2])
+            ibx = x[b, 0] - x[i, 0]
+            iby = x[b, 1] - x[i, 1]
+            ibz = x[b, 2] - x[i, 2]
+            icx = x[c, 0] - x[i, 0]
+            icy = x[c, 1] - x[i, 1]
+            icz = x[c, 2] - x[i, 2]
+            bcx = x[c, 0] - x[b, 0]
+            bcy = x[c, 1] - x[b, 1]
+            bcz = x[c, 2] - x[b, 2]
+            lmax2 = max(ibx * ibx + iby * iby + ibz * ibz, icx * icx + icy * icy + icz * icz,
+                        bcx * bcx + bcy * bcy + bcz * bcz)
+            cot_c = _tri_cot(x[i, 0] - x[c, 0], x[i, 1] - x[c, 1], x[i, 2] - x[c, 2],
+                             x[b, 0] - x[c, 0], x[b, 1] - x[c, 1], x[b, 2] - x[c, 2], lmax2, floor)
+            cot_b = _tri_cot(x[i, 0] - x[b, 0], x[i, 1] - x[b, 1], x[i, 2] - x[b, 2],
+                             x[c, 0] - x[b, 0], x[c, 1] - x[b, 1], x[c, 2] - x[b, 2], lmax2, floor)
             for p in range(ring_ptr[i], ring_ptr[i + 1]):
                 if ring_nbr[p] == b:
                     k[p] += gamma * cot_c
                 elif ring_nbr[p] == c:
                     k[p] += gamma * cot_b
-        for p in range(ring_ptr[i], ring_ptr[i + 1]):
-            k[p] = max(k[p], 0.0)
     return k
 
 
@@ -212,7 +243,7 @@ class AreaTension:
         due = state.time >= self.next_refresh - 1e-9 * self.params.refresh_s
         if self.next_refresh == -math.inf or (refresh and due):
             self.ring_k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
-                                                   model.ring_ptr, model.ring_nbr, self.params.gamma)
+                                                   model.ring_ptr, model.ring_nbr, self.params.gamma, self.params.sliver_sine)
             self.next_refresh = state.time + self.params.refresh_s
         return self.ring_k
 
@@ -236,13 +267,14 @@ class AreaTension:
         return 0.0
 
     def jacobian(self, model: Model, state: State) -> SpringJacobian:
-        """Zero-rest springs with cotangent stiffness (exact for the frozen form)."""
+        """Zero-rest springs with the positive part of the cotangent stiffness: the implicit solver needs
+        SPD spring blocks, and K⁺ ≥ K (the negative weights form a positive Laplacian) only adds damping."""
         if self.params.form is AreaForm.EXACT:
             k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
-                                         model.ring_ptr, model.ring_nbr, self.params.gamma)
+                                         model.ring_ptr, model.ring_nbr, self.params.gamma, self.params.sliver_sine)
         else:
             k = self.weights(model, state)
-        return SpringJacobian(self.zero_rest, k, 0.0)
+        return SpringJacobian(self.zero_rest, np.maximum(k, 0.0), 0.0)
 
 
 def build(params: Mapping[str, Any], model: Model) -> AreaTension:

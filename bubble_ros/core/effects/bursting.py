@@ -2,11 +2,13 @@
 
 A live particle ignites when its thickness falls below λ_thi (paper units mapped to nanometres, so the
 paper's 20–50 means 20–50 nm: the black film at which real films rupture) or when a collision asks for it.
-The paper advances the crack one ring per step; here each ring is timed: neighbour j of an ignited i
-ignites at t_i + |x_j − x_i| / V(e_j), V = √(2γ/(ρe)) (Taylor–Culick), found by repeated per-vertex
-gathers until nothing before the end of the substep changes. An ignited particle dies (`state.alive`
-False) at its ignition time; triangles whose last vertex died become droplets (paper sec. 6.1).
-Topology is never compacted here.
+The paper advances the crack one ring per step; here each particle gets the arrival time T of a front with
+|∇T| = 1/V(e), V = √(2γ/(ρe)) (Taylor–Culick), solved on the triangles (Kimmel & Sethian 1998: a vertex is
+reached by a plane front crossing the opposite edge of one of its triangles, or along an edge) by repeated
+per-vertex gathers until nothing before the end of the substep changes. An ignited particle dies
+(`state.alive` False) at its ignition time; triangles whose last vertex died become droplets (paper sec. 6.1).
+Live particles next to the crack keep their scheduled arrival times, so a compaction between substeps
+loses no front. Topology is never compacted here.
 """
 from __future__ import annotations
 
@@ -24,6 +26,8 @@ from bubble_ros.core.model import Control, FilmState, Model, State
 
 LIQUID_DENSITY = 1000.0          # kg/m^3
 PAPER_THICKNESS_UNIT = 1e-9      # m per paper thickness unit (λ_thi = 20–50 → 20–50 nm)
+REL_TOL = 1e-12                  # a gather pass "changes" a time only if it drops by more than this, relative
+MAX_PASSES = 256                 # gather passes per substep at most (hits counted in BurstingEffect.pass_cap_hits)
 
 
 @dataclass(frozen=True)
@@ -54,10 +58,99 @@ def rim_speed(gamma: float, thickness: float) -> float:
 
 
 @njit(cache=True)
-def relax_ignition(ignite, scheduled, x, ring_ptr, ring_nbr, thickness, alive, two_gamma_over_rho, e_min, t_end, out):
-    """One Bellman–Ford gather pass over live j: out_j = min(ignite_j, scheduled_j, min_i ignite_i + l_ij/V(e_j)), kept if ≤ t_end.
+def triangle_arrival(x, c, a, b, ta, tb, slowness):
+    """Kimmel–Sethian arrival time at vertex c from a plane front crossing edge ab at times ta, tb; inf if not causal.
 
-    Returns how many particles changed.
+    The triangle is unfolded into 2D (a at the origin, b on the x axis, c above); the front's gradient g has
+    gx = (tb − ta)/|ab| along ab and |g| = slowness. The update counts only if the characteristic through c
+    (direction −g) crosses the segment ab, i.e. the front reaches c from inside the triangle's angle at c.
+    """
+    abx = x[b, 0] - x[a, 0]
+    aby = x[b, 1] - x[a, 1]
+    abz = x[b, 2] - x[a, 2]
+    lab = math.sqrt(abx * abx + aby * aby + abz * abz)
+    if not lab > 0.0:
+        return np.inf
+    gx = (tb - ta) / lab
+    if not abs(gx) < slowness:
+        return np.inf
+    acx = x[c, 0] - x[a, 0]
+    acy = x[c, 1] - x[a, 1]
+    acz = x[c, 2] - x[a, 2]
+    cx = (acx * abx + acy * aby + acz * abz) / lab
+    cy = math.sqrt(max(acx * acx + acy * acy + acz * acz - cx * cx, 0.0))
+    gy = math.sqrt(slowness * slowness - gx * gx)
+    foot = cx - gx * cy / gy                  # where the characteristic through c meets the line ab
+    if foot < 0.0 or foot > lab:
+        return np.inf
+    return ta + gx * cx + gy * cy
+
+
+@njit(cache=True)
+def _known_time(v, ignite, scheduled, alive, tentative):
+    """Arrival time usable as a front source: ignited, or (tentative) a live particle's scheduled time."""
+    t = ignite[v]
+    if t == np.inf and tentative and alive[v]:
+        t = scheduled[v]
+    return t
+
+
+@njit(cache=True)
+def front_arrival(j, ignite, scheduled, x, ring_ptr, ring_nbr, vt_ptr, vt_tri, triangles, alive, slowness,
+                  tentative):
+    """Earliest front arrival at j over its edges (t_i + |x_j − x_i|·s) and its triangles (triangle_arrival).
+
+    Sources are ignited particles (dead or not: a crack passes on from burned film), with `tentative` also
+    the scheduled times of live particles. A particle that died without a time (a hole) is no source, so a
+    triangle touching it gives nothing.
+    """
+    best = np.inf
+    for k in range(ring_ptr[j], ring_ptr[j + 1]):
+        i = ring_nbr[k]
+        ti = _known_time(i, ignite, scheduled, alive, tentative)
+        if ti == np.inf:
+            continue
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        cand = ti + math.sqrt(dx * dx + dy * dy + dz * dz) * slowness
+        if cand < best:
+            best = cand
+    for k in range(vt_ptr[j], vt_ptr[j + 1]):
+        t = vt_tri[k]
+        v0, v1, v2 = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        if v0 == j:
+            a, b = v1, v2
+        elif v1 == j:
+            a, b = v2, v0
+        else:
+            a, b = v0, v1
+        ta = _known_time(a, ignite, scheduled, alive, tentative)
+        if ta == np.inf:
+            continue
+        tb = _known_time(b, ignite, scheduled, alive, tentative)
+        if tb == np.inf:
+            continue
+        cand = triangle_arrival(x, j, a, b, ta, tb, slowness)
+        if cand < best:
+            best = cand
+    return best
+
+
+@njit(cache=True)
+def _dropped(old, new):
+    """Whether a time went down by more than REL_TOL (relative), or became finite."""
+    if not new < old:
+        return False
+    return old == np.inf or old - new > REL_TOL * abs(old)
+
+
+@njit(cache=True)
+def relax_ignition(ignite, scheduled, x, ring_ptr, ring_nbr, vt_ptr, vt_tri, triangles, thickness, alive,
+                   two_gamma_over_rho, e_min, t_end, out):
+    """One gather pass over live j: out_j = min(ignite_j, scheduled_j, front_arrival_j from ignited), kept if ≤ t_end.
+
+    Jacobi: reads `ignite`, writes only out_j. Returns how many particles' times dropped (see _dropped).
     """
     changed = 0
     for j in range(x.shape[0]):
@@ -66,45 +159,46 @@ def relax_ignition(ignite, scheduled, x, ring_ptr, ring_nbr, thickness, alive, t
             if scheduled[j] < best and scheduled[j] <= t_end:
                 best = scheduled[j]
             e = max(thickness[j], e_min)
-            inv_speed = 1.0 / math.sqrt(two_gamma_over_rho / e)
-            for k in range(ring_ptr[j], ring_ptr[j + 1]):
-                i = ring_nbr[k]
-                ti = ignite[i]
-                if ti == np.inf:
-                    continue
-                dx = x[j, 0] - x[i, 0]
-                dy = x[j, 1] - x[i, 1]
-                dz = x[j, 2] - x[i, 2]
-                cand = ti + math.sqrt(dx * dx + dy * dy + dz * dz) * inv_speed
-                if cand < best and cand <= t_end:
-                    best = cand
-            if best < ignite[j]:
+            slowness = 1.0 / math.sqrt(two_gamma_over_rho / e)
+            cand = front_arrival(j, ignite, scheduled, x, ring_ptr, ring_nbr, vt_ptr, vt_tri, triangles, alive,
+                                 slowness, False)
+            if cand < best and cand <= t_end:
+                best = cand
+            if _dropped(ignite[j], best):
                 changed += 1
         out[j] = best
     return changed
 
 
 @njit(cache=True)
-def schedule_front(ignite, x, ring_ptr, ring_nbr, thickness, alive, two_gamma_over_rho, e_min, scheduled):
-    """For live, unignited j next to ignited particles: the future time the front reaches j (kept over compaction)."""
+def schedule_front(ignite, scheduled, x, ring_ptr, ring_nbr, vt_ptr, vt_tri, triangles, thickness, alive,
+                   two_gamma_over_rho, e_min, out):
+    """One gather pass for the band of live, unignited j with an ignited neighbour: their future arrival times.
+
+    out_j = min(scheduled_j, front_arrival_j from ignited and scheduled neighbours); other entries are copied.
+    Repeated to a fixed point, the band holds all the front's triangles through burned particles, so a
+    compaction that drops those particles loses nothing. Jacobi like relax_ignition; returns the change count.
+    """
+    changed = 0
     for j in range(x.shape[0]):
-        if not alive[j] or ignite[j] != np.inf:
-            continue
-        e = max(thickness[j], e_min)
-        inv_speed = 1.0 / math.sqrt(two_gamma_over_rho / e)
         best = scheduled[j]
-        for k in range(ring_ptr[j], ring_ptr[j + 1]):
-            i = ring_nbr[k]
-            ti = ignite[i]
-            if ti == np.inf:
-                continue
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            cand = ti + math.sqrt(dx * dx + dy * dy + dz * dz) * inv_speed
-            if cand < best:
-                best = cand
-        scheduled[j] = best
+        if alive[j] and ignite[j] == np.inf:
+            band = False
+            for k in range(ring_ptr[j], ring_ptr[j + 1]):
+                if ignite[ring_nbr[k]] != np.inf:
+                    band = True
+                    break
+            if band:
+                e = max(thickness[j], e_min)
+                slowness = 1.0 / math.sqrt(two_gamma_over_rho / e)
+                cand = front_arrival(j, ignite, scheduled, x, ring_ptr, ring_nbr, vt_ptr, vt_tri, triangles, alive,
+                                     slowness, True)
+                if cand < best:
+                    if _dropped(best, cand):
+                        changed += 1
+                    best = cand
+        out[j] = best
+    return changed
 
 
 class BurstingEffect:
@@ -118,6 +212,7 @@ class BurstingEffect:
         self.collision_source: Any = None       # object with a bool `burst_requests` (N,), see link()
         self._pending_remap: np.ndarray | None = None
         self._reseed_rims = False
+        self.pass_cap_hits = 0                  # front relaxations stopped by MAX_PASSES (should stay 0)
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -180,15 +275,23 @@ class BurstingEffect:
         if not (np.isfinite(self.ignite_time).any() or np.isfinite(self.scheduled).any()):
             return
         two_gamma_over_rho = 2.0 * p.gamma / LIQUID_DENSITY
-        while True:
-            changed = relax_ignition(self.ignite_time, self.scheduled, state.x, model.ring_ptr, model.ring_nbr,
-                                     state.thickness, state.alive, two_gamma_over_rho, p.threshold_m, t_end,
-                                     self._scratch)
+        topo = (state.x, model.ring_ptr, model.ring_nbr, model.vt_ptr, model.vt_tri, model.triangles)
+        for _ in range(MAX_PASSES):
+            changed = relax_ignition(self.ignite_time, self.scheduled, *topo, state.thickness, state.alive,
+                                     two_gamma_over_rho, p.threshold_m, t_end, self._scratch)
             self.ignite_time, self._scratch = self._scratch, self.ignite_time
             if changed == 0:
                 break
-        schedule_front(self.ignite_time, state.x, model.ring_ptr, model.ring_nbr, state.thickness, state.alive,
-                       two_gamma_over_rho, p.threshold_m, self.scheduled)
+        else:
+            self.pass_cap_hits += 1
+        for _ in range(MAX_PASSES):
+            changed = schedule_front(self.ignite_time, self.scheduled, *topo, state.thickness, state.alive,
+                                     two_gamma_over_rho, p.threshold_m, self._scratch)
+            self.scheduled, self._scratch = self._scratch, self.scheduled
+            if changed == 0:
+                break
+        else:
+            self.pass_cap_hits += 1
         dying = state.alive & (self.ignite_time <= t_end)
         if not p.burst_boundary:
             dying &= ~self._kinematic

@@ -67,40 +67,6 @@ def film_signed_volumes(x, triangles, film_of_vertex, alive, n_films):
     return vol
 
 
-@njit(cache=True)
-def normal_projection_force(area_vec, air, alive, gain, use_area, mask, forces):
-    """forces_i += gain · w_i · (air_i · n_i) n_i with n_i = area_vec_i/|area_vec_i|, w_i = area_i (use_area) or 1."""
-    for i in range(area_vec.shape[0]):
-        if not (alive[i] and mask[i]):
-            continue
-        ax = area_vec[i, 0]
-        ay = area_vec[i, 1]
-        az = area_vec[i, 2]
-        norm = math.sqrt(ax * ax + ay * ay + az * az)
-        if norm <= 0.0:
-            continue
-        nx = ax / norm
-        ny = ay / norm
-        nz = az / norm
-        dot = air[i, 0] * nx + air[i, 1] * ny + air[i, 2] * nz
-        w = gain * dot * (norm if use_area else 1.0)
-        forces[i, 0] += w * nx
-        forces[i, 1] += w * ny
-        forces[i, 2] += w * nz
-
-
-def frame_area_vectors(model, state, area_vec: np.ndarray, area: np.ndarray) -> None:
-    """Area-weighted normals: from Simulation's per-frame state.normal/state.area when present, else computed here."""
-    n = model.n_particles
-    normal = getattr(state, "normal", None)
-    mixed = getattr(state, "area", None)
-    if normal is not None and mixed is not None and normal.shape == (n, 3) and mixed.shape == (n,):
-        np.multiply(normal, mixed[:, None], out=area_vec)
-        area[:] = mixed
-    else:
-        vertex_area_vectors(state.x, model.triangles, model.vt_ptr, model.vt_tri, state.alive, area_vec, area)
-
-
 def check_range(field_name: str, value: float, low: float, high: float) -> float:
     """Return value as float, or raise FilmError naming the field and its allowed closed range."""
     v = float(value)
