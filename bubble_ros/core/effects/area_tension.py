@@ -45,9 +45,11 @@ class Params:
     form: AreaForm = AreaForm.FROZEN_COTANGENT
     refresh_s: float = 0.1                       # [1e-6, 1] s between cotangent-weight refreshes
     sliver_sine: float = SLIVER_SINE             # [1e-6, 0.5] frozen weights: slivers below this sine are softened
+    contraction_s: float = 0.5                   # [0, 10] s: η, a film shrinking at rate r has γ (1 − η r)⁺ (0: off)
 
     def __post_init__(self) -> None:
-        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0), ("sliver_sine", 1e-6, 0.5)):
+        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0), ("sliver_sine", 1e-6, 0.5),
+                                ("contraction_s", 0.0, 10.0)):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not np.isfinite(value) or not low <= value <= high:
                 raise FilmError(f"area_tension.{name} = {value!r} outside [{low:g}, {high:g}]")
@@ -209,6 +211,69 @@ def zero_rest_spring_forces(x, ring_ptr, ring_nbr, ring_k, f):  # pragma: no cov
         f[i, 2] += fz
 
 
+@njit(cache=True)
+def film_power_and_mobility(g, v, inv_mass, alive, film_of_vertex, n_films):  # pragma: no cover - numba
+    """Per film (Σ_i g_i·v_i, Σ_i |g_i|² inv_m_i) over its free live particles, in vertex order."""
+    power = np.zeros(n_films)
+    mobility = np.zeros(n_films)
+    for i in range(g.shape[0]):
+        w = inv_mass[i]
+        if w > 0.0 and alive[i]:
+            k = film_of_vertex[i]
+            power[k] += g[i, 0] * v[i, 0] + g[i, 1] * v[i, 1] + g[i, 2] * v[i, 2]
+            mobility[k] += w * (g[i, 0] * g[i, 0] + g[i, 1] * g[i, 1] + g[i, 2] * g[i, 2])
+    return power, mobility
+
+
+@njit(cache=True, parallel=True)
+def add_scaled_by_film(g, film_scale, film_of_vertex, f):  # pragma: no cover - numba
+    """f_i += s_f g_i with s_f the factor of vertex i's film."""
+    for i in prange(g.shape[0]):
+        s = film_scale[film_of_vertex[i]]
+        f[i, 0] += s * g[i, 0]
+        f[i, 1] += s * g[i, 1]
+        f[i, 2] += s * g[i, 2]
+
+
+@njit(cache=True)
+def frozen_film_areas(x, ring_ptr, ring_nbr, ring_k, film_of_vertex, n_films, gamma):  # pragma: no cover
+    """Per film, the frozen springs' energy over 2γ, Σ_ij k_ij |x_j − x_i|² / (4γ) (each edge twice in the
+    CSR): the film's area at a refresh, and the potential whose gradient the frozen springs apply."""
+    area = np.zeros(n_films)
+    scale = 0.25 / gamma
+    for i in range(ring_ptr.shape[0] - 1):
+        s = 0.0
+        for p in range(ring_ptr[i], ring_ptr[i + 1]):
+            j = ring_nbr[p]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            s += ring_k[p] * (dx * dx + dy * dy + dz * dz)
+        area[film_of_vertex[i]] += scale * s
+    return area
+
+
+@njit(cache=True)
+def film_areas(x, triangles, film_of_vertex, n_films):  # pragma: no cover - numba
+    """Area of every film (sum of its triangles' areas, in triangle order: deterministic), m²."""
+    area = np.zeros(n_films)
+    for t in range(triangles.shape[0]):
+        a = triangles[t, 0]
+        b = triangles[t, 1]
+        c = triangles[t, 2]
+        e1x = x[b, 0] - x[a, 0]
+        e1y = x[b, 1] - x[a, 1]
+        e1z = x[b, 2] - x[a, 2]
+        e2x = x[c, 0] - x[a, 0]
+        e2y = x[c, 1] - x[a, 1]
+        e2z = x[c, 2] - x[a, 2]
+        nx = e1y * e2z - e1z * e2y
+        ny = e1z * e2x - e1x * e2z
+        nz = e1x * e2y - e1y * e2x
+        area[film_of_vertex[a]] += 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
+    return area
+
+
 @njit(cache=True, parallel=True)
 def zero_rest_omega_sq(ring_ptr, ring_k, inv_mass):  # pragma: no cover - numba
     """Gershgorin bound max_i 2 inv_m_i Σ_j k_ij of zero-rest springs (stiffness blocks k I)."""
@@ -229,6 +294,7 @@ class AreaTension:
 
     def __init__(self, params: Params, model: Model) -> None:
         self.params = params
+        self.tension_scale = np.ones(0)              # per film: γ_f / γ of the last apply
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -236,6 +302,8 @@ class AreaTension:
         self.zero_rest = np.zeros(model.ring_nbr.shape[0])
         self.ring_k = np.zeros(model.ring_nbr.shape[0])
         self.next_refresh = -math.inf
+        self.tension_scale = np.ones(model.n_films)
+        self._g = np.zeros((model.n_particles, 3))
 
     def weights(self, model: Model, state: State, refresh: bool = True) -> np.ndarray:
         """Cotangent spring weights, refreshed every refresh_s of state.time (only when `refresh`, i.e.
@@ -243,27 +311,72 @@ class AreaTension:
         due = state.time >= self.next_refresh - 1e-9 * self.params.refresh_s
         if self.next_refresh == -math.inf or (refresh and due):
             self.ring_k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
-                                                   model.ring_ptr, model.ring_nbr, self.params.gamma, self.params.sliver_sine)
+                                                   model.ring_ptr, model.ring_nbr, self.params.gamma,
+                                                   self.params.sliver_sine)
             self.next_refresh = state.time + self.params.refresh_s
         return self.ring_k
 
-    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
-        """Add -2γ∇Area (exact, or frozen cotangent springs) into `forces`."""
-        if self.params.form is AreaForm.EXACT:
-            area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma, forces)
+    def film_tension_scale(self, model: Model, state: State, g: np.ndarray, h: float) -> np.ndarray:
+        """γ_f / γ per film from the contraction limiter: a dilatational viscosity η that lowers the tension
+        of a film shedding area, solved implicitly so it never overshoots.
+
+        g is the full-γ force, g = −2γ∇A with A the potential g is the gradient of (the frozen springs'
+        energy / 2γ, equal to the area at a refresh; the area for the exact form). A film's own motion changes
+        A at dA/dt = −b/2γ, b = Σ g·v over its free particles; after this substep's tension impulse
+        b' = b + h Σ|g|²/m. The viscous stress 2γη r (r = b'/(2γA) the relative contraction rate) acts along
+        −g only, a rank-one damping of rate c = η Σ|g|²/m / (2γA); backward Euler of it gives
+        γ_f / γ = clip(1 − η r / (1 + h c), 0, 1): lower tension while the film contracts, never below zero
+        (the viscosity can stop a contraction, not reverse it) and never above γ (expansion is not stiffened).
+        """
+        p = self.params
+        n = model.n_films
+        if p.contraction_s == 0.0 or n == 0:
+            self.tension_scale = np.ones(n)
+            return self.tension_scale
+        if p.form is AreaForm.EXACT:
+            area = film_areas(state.x, model.triangles, model.film_of_vertex, n)
         else:
-            zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False),
+            area = frozen_film_areas(state.x, model.ring_ptr, model.ring_nbr, self.ring_k, model.film_of_vertex,
+                                     n, p.gamma)
+        power, mobility = film_power_and_mobility(g, state.v, model.inv_mass, state.alive, model.film_of_vertex, n)
+        denominator = 2.0 * p.gamma * np.maximum(area, 1e-300)
+        rate = np.where(area > 0.0, (power + h * mobility) / denominator, 0.0)
+        damping = np.where(area > 0.0, p.contraction_s * mobility / denominator, 0.0)
+        with np.errstate(invalid="ignore", over="ignore"):
+            scale = 1.0 - p.contraction_s * rate / (1.0 + h * damping)
+        self.tension_scale = np.clip(np.nan_to_num(scale, nan=1.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+        return self.tension_scale
+
+    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+        """Add -2γ_f∇Area (exact, or frozen cotangent springs) into `forces`, γ_f from the contraction rate."""
+        if self.params.contraction_s == 0.0:
+            if self.params.form is AreaForm.EXACT:
+                area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma,
                                     forces)
+            else:
+                zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False),
+                                        forces)
+            return
+        if self._g.shape != forces.shape:
+            self._g = np.zeros_like(forces)
+        g = self._g
+        g[:] = 0.0
+        if self.params.form is AreaForm.EXACT:
+            area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma, g)
+        else:
+            zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False), g)
+        add_scaled_by_film(g, self.film_tension_scale(model, state, g, h), model.film_of_vertex, forces)
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
-        """Gershgorin bound of ω²: of the frozen springs, or of the cotangent + in-plane area Hessian."""
+        """Gershgorin bound of ω² at full γ (γ_f ≤ γ): of the frozen springs, or of the cotangent + in-plane
+        area Hessian."""
         if self.params.form is AreaForm.EXACT:
             return float(area_omega_sq(state.x, model.triangles, model.vt_ptr, model.vt_tri,
                                        self.params.gamma, model.inv_mass))
         return float(zero_rest_omega_sq(model.ring_ptr, self.weights(model, state), model.inv_mass))
 
     def damping_rate(self, model: Model, state: State) -> float:
-        """Area tension adds no damping."""
+        """Area tension adds no damping term to the bound (the contraction limiter only lowers γ_f ≤ γ)."""
         return 0.0
 
     def jacobian(self, model: Model, state: State) -> SpringJacobian:
@@ -271,7 +384,8 @@ class AreaTension:
         SPD spring blocks, and K⁺ ≥ K (the negative weights form a positive Laplacian) only adds damping."""
         if self.params.form is AreaForm.EXACT:
             k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
-                                         model.ring_ptr, model.ring_nbr, self.params.gamma, self.params.sliver_sine)
+                                         model.ring_ptr, model.ring_nbr, self.params.gamma,
+                                         self.params.sliver_sine)
         else:
             k = self.weights(model, state)
         return SpringJacobian(self.zero_rest, np.maximum(k, 0.0), 0.0)
