@@ -1,6 +1,8 @@
 """The four executables as separate OS processes exchanging the custom messages (no launch)."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import signal
 import subprocess
 import time
@@ -67,10 +69,23 @@ def _wand_midpoints(wands) -> dict[int, np.ndarray]:
     return out
 
 
+def _light_default_scene(tmp_path) -> Path:
+    """The default scene at 1,000 particles: this test is about the graph, so the film keeps up on a loaded
+    machine (the simulator steps by stamps; a slower film only publishes fewer, larger steps)."""
+    import yaml
+
+    data = yaml.safe_load((REPO / "config" / "scenes" / "default.yaml").read_text())
+    data["tool"]["particles"] = 1000
+    path = tmp_path / "default_1000.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
 def test_bag_drives_the_four_process_graph(node_procs, probe, tmp_path):
     assert BAG.is_dir(), "bags/straight is missing: run `make bags`"
     rrd = tmp_path / "graph.rrd"
-    sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")])
+    sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")],
+                     scene=str(_light_default_scene(tmp_path)))
     stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")])
     viz = node_procs("visualizer", rrd_path=str(rrd), film_interval_s=0.0)
     # The simulator compiles its kernels (numba cache) on first start: wait until it subscribes.
