@@ -4,12 +4,17 @@ Per vertex i, gathered over its triangles (vt_ptr/vt_tri): grad_i A_t = 1/2 n_t 
 the triangle (i, b, c) in its cyclic order; summed over the one-ring this is the cotangent formula
 1/2 Σ_j (cot a_ij + cot b_ij)(x_i - x_j).
 
-Two forms (AreaForm): EXACT evaluates -2γ∇A every substep. FROZEN_COTANGENT (default) takes the
-cotangent weights k_ij = γ(cot a + cot b)⁺ from the configuration every `refresh_s` seconds (checked when
-the frame's bound or Jacobian is asked for) and applies
-zero-rest springs f_i = Σ_j k_ij (x_j - x_i) in between: equal to -2γ∇A at each refresh (Delaunay
-one-rings), linear and with positive in-plane stiffness inside a frame, so triangles cannot collapse
-within a frame and the Gershgorin bound of a frame is exact for that frame.
+Two forms (AreaForm): EXACT evaluates -2γ∇A every substep. FROZEN_COTANGENT (default) takes the signed
+cotangent weights k_ij = γ(cot a + cot b) from the configuration every `refresh_s` seconds (checked when
+the frame's bound or Jacobian is asked for) and applies zero-rest springs f_i = Σ_j k_ij (x_j - x_i) in
+between: equal to -2γ∇A at each refresh on any one-ring without slivers, and linear inside a frame with a
+positive semidefinite stiffness (the cotangent Laplacian), so the frozen springs are passive and the
+Gershgorin bound 2 inv_m Σ|k| taken at the frame start holds for the whole frame. The negative weights of
+obtuse (non-Delaunay) corners must be kept: clipping them to 0 leaves the large positive weights of a
+needle's small angles unbalanced, a force many times -2γ∇A (up to ~150× on the stretched, needle-rich
+mesh of a blown film and at the pinch-off seam). Slivers (twice-area < sliver_sine × longest edge²) have
+their three weights scaled down together, which bounds |k| ≤ γ/sliver_sine per triangle and keeps each
+triangle's block semidefinite.
 """
 from __future__ import annotations
 
@@ -27,7 +32,7 @@ from bubble_ros.core.integrate import SpringJacobian
 from bubble_ros.core.model import Control, Model, State
 
 MIN_SINE = 1.0e-6   # floor of sin(angle) in the cotangent bound, so a degenerate triangle stays finite
-SLIVER_SINE = 0.05   # frozen weights: twice-area floor / longest edge², so a sliver's weights stay bounded
+SLIVER_SINE = 0.05   # frozen weights: floor of twice-area / longest edge² (~ sine of a 2.9° corner)
 
 
 class AreaForm(Enum):
@@ -45,11 +50,9 @@ class Params:
     form: AreaForm = AreaForm.FROZEN_COTANGENT
     refresh_s: float = 0.1                       # [1e-6, 1] s between cotangent-weight refreshes
     sliver_sine: float = SLIVER_SINE             # [1e-6, 0.5] frozen weights: slivers below this sine are softened
-    contraction_s: float = 0.5                   # [0, 10] s: η, a film shrinking at rate r has γ (1 − η r)⁺ (0: off)
 
     def __post_init__(self) -> None:
-        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0), ("sliver_sine", 1e-6, 0.5),
-                                ("contraction_s", 0.0, 10.0)):
+        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0), ("sliver_sine", 1e-6, 0.5)):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not np.isfinite(value) or not low <= value <= high:
                 raise FilmError(f"area_tension.{name} = {value!r} outside [{low:g}, {high:g}]")
@@ -211,69 +214,6 @@ def zero_rest_spring_forces(x, ring_ptr, ring_nbr, ring_k, f):  # pragma: no cov
         f[i, 2] += fz
 
 
-@njit(cache=True)
-def film_power_and_mobility(g, v, inv_mass, alive, film_of_vertex, n_films):  # pragma: no cover - numba
-    """Per film (Σ_i g_i·v_i, Σ_i |g_i|² inv_m_i) over its free live particles, in vertex order."""
-    power = np.zeros(n_films)
-    mobility = np.zeros(n_films)
-    for i in range(g.shape[0]):
-        w = inv_mass[i]
-        if w > 0.0 and alive[i]:
-            k = film_of_vertex[i]
-            power[k] += g[i, 0] * v[i, 0] + g[i, 1] * v[i, 1] + g[i, 2] * v[i, 2]
-            mobility[k] += w * (g[i, 0] * g[i, 0] + g[i, 1] * g[i, 1] + g[i, 2] * g[i, 2])
-    return power, mobility
-
-
-@njit(cache=True, parallel=True)
-def add_scaled_by_film(g, film_scale, film_of_vertex, f):  # pragma: no cover - numba
-    """f_i += s_f g_i with s_f the factor of vertex i's film."""
-    for i in prange(g.shape[0]):
-        s = film_scale[film_of_vertex[i]]
-        f[i, 0] += s * g[i, 0]
-        f[i, 1] += s * g[i, 1]
-        f[i, 2] += s * g[i, 2]
-
-
-@njit(cache=True)
-def frozen_film_areas(x, ring_ptr, ring_nbr, ring_k, film_of_vertex, n_films, gamma):  # pragma: no cover
-    """Per film, the frozen springs' energy over 2γ, Σ_ij k_ij |x_j − x_i|² / (4γ) (each edge twice in the
-    CSR): the film's area at a refresh, and the potential whose gradient the frozen springs apply."""
-    area = np.zeros(n_films)
-    scale = 0.25 / gamma
-    for i in range(ring_ptr.shape[0] - 1):
-        s = 0.0
-        for p in range(ring_ptr[i], ring_ptr[i + 1]):
-            j = ring_nbr[p]
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            s += ring_k[p] * (dx * dx + dy * dy + dz * dz)
-        area[film_of_vertex[i]] += scale * s
-    return area
-
-
-@njit(cache=True)
-def film_areas(x, triangles, film_of_vertex, n_films):  # pragma: no cover - numba
-    """Area of every film (sum of its triangles' areas, in triangle order: deterministic), m²."""
-    area = np.zeros(n_films)
-    for t in range(triangles.shape[0]):
-        a = triangles[t, 0]
-        b = triangles[t, 1]
-        c = triangles[t, 2]
-        e1x = x[b, 0] - x[a, 0]
-        e1y = x[b, 1] - x[a, 1]
-        e1z = x[b, 2] - x[a, 2]
-        e2x = x[c, 0] - x[a, 0]
-        e2y = x[c, 1] - x[a, 1]
-        e2z = x[c, 2] - x[a, 2]
-        nx = e1y * e2z - e1z * e2y
-        ny = e1z * e2x - e1x * e2z
-        nz = e1x * e2y - e1y * e2x
-        area[film_of_vertex[a]] += 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
-    return area
-
-
 @njit(cache=True, parallel=True)
 def zero_rest_omega_sq(ring_ptr, ring_k, inv_mass):  # pragma: no cover - numba
     """Gershgorin bound max_i 2 inv_m_i Σ_j k_ij of zero-rest springs (stiffness blocks k I)."""
@@ -294,7 +234,6 @@ class AreaTension:
 
     def __init__(self, params: Params, model: Model) -> None:
         self.params = params
-        self.tension_scale = np.ones(0)              # per film: γ_f / γ of the last apply
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -302,8 +241,6 @@ class AreaTension:
         self.zero_rest = np.zeros(model.ring_nbr.shape[0])
         self.ring_k = np.zeros(model.ring_nbr.shape[0])
         self.next_refresh = -math.inf
-        self.tension_scale = np.ones(model.n_films)
-        self._g = np.zeros((model.n_particles, 3))
 
     def weights(self, model: Model, state: State, refresh: bool = True) -> np.ndarray:
         """Cotangent spring weights, refreshed every refresh_s of state.time (only when `refresh`, i.e.
@@ -316,72 +253,29 @@ class AreaTension:
             self.next_refresh = state.time + self.params.refresh_s
         return self.ring_k
 
-    def film_tension_scale(self, model: Model, state: State, g: np.ndarray, h: float) -> np.ndarray:
-        """γ_f / γ per film from the contraction limiter: a dilatational viscosity η that lowers the tension
-        of a film shedding area, solved implicitly so it never overshoots.
-
-        g is the full-γ force, g = −2γ∇A with A the potential g is the gradient of (the frozen springs'
-        energy / 2γ, equal to the area at a refresh; the area for the exact form). A film's own motion changes
-        A at dA/dt = −b/2γ, b = Σ g·v over its free particles; after this substep's tension impulse
-        b' = b + h Σ|g|²/m. The viscous stress 2γη r (r = b'/(2γA) the relative contraction rate) acts along
-        −g only, a rank-one damping of rate c = η Σ|g|²/m / (2γA); backward Euler of it gives
-        γ_f / γ = clip(1 − η r / (1 + h c), 0, 1): lower tension while the film contracts, never below zero
-        (the viscosity can stop a contraction, not reverse it) and never above γ (expansion is not stiffened).
-        """
-        p = self.params
-        n = model.n_films
-        if p.contraction_s == 0.0 or n == 0:
-            self.tension_scale = np.ones(n)
-            return self.tension_scale
-        if p.form is AreaForm.EXACT:
-            area = film_areas(state.x, model.triangles, model.film_of_vertex, n)
-        else:
-            area = frozen_film_areas(state.x, model.ring_ptr, model.ring_nbr, self.ring_k, model.film_of_vertex,
-                                     n, p.gamma)
-        power, mobility = film_power_and_mobility(g, state.v, model.inv_mass, state.alive, model.film_of_vertex, n)
-        denominator = 2.0 * p.gamma * np.maximum(area, 1e-300)
-        rate = np.where(area > 0.0, (power + h * mobility) / denominator, 0.0)
-        damping = np.where(area > 0.0, p.contraction_s * mobility / denominator, 0.0)
-        with np.errstate(invalid="ignore", over="ignore"):
-            scale = 1.0 - p.contraction_s * rate / (1.0 + h * damping)
-        self.tension_scale = np.clip(np.nan_to_num(scale, nan=1.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
-        return self.tension_scale
-
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
-        """Add -2γ_f∇Area (exact, or frozen cotangent springs) into `forces`, γ_f from the contraction rate."""
-        if self.params.contraction_s == 0.0:
-            if self.params.form is AreaForm.EXACT:
-                area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma,
-                                    forces)
-            else:
-                zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False),
-                                        forces)
-            return
-        if self._g.shape != forces.shape:
-            self._g = np.zeros_like(forces)
-        g = self._g
-        g[:] = 0.0
+        """Add -2γ∇Area (exact, or frozen cotangent springs) into `forces`."""
         if self.params.form is AreaForm.EXACT:
-            area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma, g)
+            area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma, forces)
         else:
-            zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False), g)
-        add_scaled_by_film(g, self.film_tension_scale(model, state, g, h), model.film_of_vertex, forces)
+            zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False),
+                                    forces)
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
-        """Gershgorin bound of ω² at full γ (γ_f ≤ γ): of the frozen springs, or of the cotangent + in-plane
-        area Hessian."""
+        """Gershgorin bound of ω²: of the frozen springs, or of the cotangent + in-plane area Hessian."""
         if self.params.form is AreaForm.EXACT:
             return float(area_omega_sq(state.x, model.triangles, model.vt_ptr, model.vt_tri,
                                        self.params.gamma, model.inv_mass))
         return float(zero_rest_omega_sq(model.ring_ptr, self.weights(model, state), model.inv_mass))
 
     def damping_rate(self, model: Model, state: State) -> float:
-        """Area tension adds no damping term to the bound (the contraction limiter only lowers γ_f ≤ γ)."""
+        """Area tension adds no damping."""
         return 0.0
 
     def jacobian(self, model: Model, state: State) -> SpringJacobian:
-        """Zero-rest springs with the positive part of the cotangent stiffness: the implicit solver needs
-        SPD spring blocks, and K⁺ ≥ K (the negative weights form a positive Laplacian) only adds damping."""
+        """Zero-rest springs with the positive part k⁺ of the cotangent stiffness: the implicit solver needs SPD
+        spring blocks; K⁺ ≥ K (the dropped negative weights form a positive semidefinite Laplacian), and a
+        Newton matrix that overestimates the stiffness only damps more. Exact for Delaunay one-rings."""
         if self.params.form is AreaForm.EXACT:
             k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
                                          model.ring_ptr, model.ring_nbr, self.params.gamma,
