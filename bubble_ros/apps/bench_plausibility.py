@@ -15,7 +15,8 @@ import sys
 from typing import Callable
 
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.hard_cases import CaseReport, HardCase, case_controls, prepare_scene, run_case
+from bubble_ros.core.hard_cases import (CaseReport, HardCase, SurfaceModel, case_controls, prepare_scene, run_case,
+                                        with_surface)
 from bubble_ros.core.simulation import Simulation
 
 QUICK_PARTICLES = 600
@@ -57,9 +58,10 @@ def parse_cases(names: list[str]) -> list[HardCase]:
 
 
 def run_one(scene_name: str, case: HardCase, particles: int | None, *, speed: float = 0.5,
-            duration: float | None = None, back_and_forth: bool = False, seed: int = 0) -> CaseReport:
+            duration: float | None = None, back_and_forth: bool = False, seed: int = 0,
+            surface: SurfaceModel = SurfaceModel.SPRINGS) -> CaseReport:
     """Build the scene for the case, run it and return its report."""
-    scene = prepare_scene(scene_name, case, particles=particles)
+    scene = with_surface(prepare_scene(scene_name, case, particles=particles), surface)
     sim = Simulation(scene)
     controls = list(case_controls(case, sim.tool, frame_dt=scene.frame_dt, speed=speed, duration=duration,
                                   seed=seed, back_and_forth=back_and_forth))
@@ -87,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
                          + ", ".join(c.value for c in HardCase if c is not HardCase.SWEEP) + ")")
     ap.add_argument("--seed", type=int, default=0, help="seed of the seeded cases (teleport)")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: numba's)")
+    ap.add_argument("--surface", type=SurfaceModel, default=SurfaceModel.SPRINGS,
+                    choices=list(SurfaceModel), metavar="|".join(m.value for m in SurfaceModel),
+                    help="surface tension model (default springs, as shipped)")
     ap.add_argument("--quick", action="store_true",
                     help="fewer particles, 1 s sweeps, shorter figure-eight (4 s) and blow loop (15 s)")
     args = ap.parse_args(argv)
@@ -116,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             runs.append((case, {"duration": duration, "seed": args.seed}))
         for case, kw in runs:
             try:
-                rep = run_one(scene_name, case, particles, **kw)
+                rep = run_one(scene_name, case, particles, surface=args.surface, **kw)
             except FilmError as exc:
                 print(f"| {scene_name} | {case.value} | error: {str(exc).splitlines()[0][:200]} |", flush=True)
                 status = 1

@@ -474,6 +474,32 @@ def scene_variant(name: str | Scene, *, particles: int | None = None, tool: Mapp
     return scene_from_mapping(data, name=scene.name, path=None)
 
 
+class SurfaceModel(Enum):
+    """Which surface tension a scene runs: the paper's springs (as shipped) or the area gradient."""
+
+    SPRINGS = "springs"                  # surface_tension: Eq. 3-4 springs with rest lengths
+    AREA = "area"                        # area_tension (-2γ∇A) with the physical Boyle pressure (1 kPa)
+    AREA_AIR_MASS = "area_air_mass"      # the same with the entrained-air inertia (tool.air_mass, k = 20 /m)
+
+
+def with_surface(scene: Scene, model: SurfaceModel) -> Scene:
+    """The scene with its surface_tension effect swapped for the chosen model (same place in the order)."""
+    if model is SurfaceModel.SPRINGS:
+        return scene
+    effects: dict[str, Mapping[str, Any]] = {}
+    for name, params in scene.effects.items():
+        if name == "surface_tension":
+            effects["area_tension"] = {"gamma": 0.03}
+        elif name == "air_pressure":
+            effects[name] = {"form": "physical", "gamma": 0.03, "atmospheric_pressure": 1000.0}
+        else:
+            effects[name] = params
+    tool = scene.tool
+    if model is SurfaceModel.AREA_AIR_MASS:
+        tool = dataclasses.replace(tool, air_mass=True, air_wavenumber=20.0)
+    return dataclasses.replace(scene, effects=effects, tool=tool, path=None)
+
+
 def prepare_scene(name: str | Scene, case: HardCase | None = None, *, particles: int | None = None) -> Scene:
     """Scene for a case: particle override; BLOW_AND_CLOSE_LOOP gets a refill height its dips reach (the
     shipped scenes have none, so 0.25 solution per bubble would dry the tool after four bubbles)."""
