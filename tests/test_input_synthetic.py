@@ -35,13 +35,129 @@ def test_stamps_are_integer_ns_at_the_rate_and_truth_follows_the_script():
     stamps = np.array([s.truth.stamp_ns for s in samples])
     assert all(isinstance(s.truth.stamp_ns, int) for s in samples)
     np.testing.assert_allclose(np.diff(stamps), 1e9 / 30.0, atol=1.0)
-    assert len(samples) == len(src) == int(6.0 * 30) + 1
-    # still for the first second, then the hands travel 0.25 m to the right
+    assert len(samples) == len(src) == int(np.floor(src.duration_s * 30)) + 1
+    # still for the first second, then the hands are drawn back (+z) and stroked forward (-z, the film normal)
     wl0, _ = src.truth_wrists(0.0)
     wl1, _ = src.truth_wrists(0.9)
-    wl2, _ = src.truth_wrists(2.5)
+    wl2, _ = src.truth_wrists(2.2)
+    wl3, _ = src.truth_wrists(3.2)
     np.testing.assert_allclose(wl0, wl1)
-    assert wl2[0] - wl0[0] == pytest.approx(0.25, abs=1e-9)
+    assert wl2[2] - wl0[2] == pytest.approx(0.17, abs=1e-9)
+    assert wl2[2] - wl3[2] == pytest.approx(0.35, abs=1e-9)
+
+
+def _wrists(src, rate=120.0):
+    """Noise-free wrists (2, T, 3) in camera axes at `rate`, and their velocities (2, T-1, 3)."""
+    t = np.arange(0.0, src.duration_s + 1e-9, 1.0 / rate)
+    w = np.array([[src.truth_wrists(ti)[h] for ti in t] for h in (0, 1)])
+    return t, w, np.diff(w, axis=1) * rate
+
+
+FIG10 = [Gesture.STRAIGHT, Gesture.ONE_HAND_CIRCLE, Gesture.BOTH_CIRCLE, Gesture.TWISTED_REDIRECTIONS,
+         Gesture.UP_DOWN, Gesture.LIFT_FROM_BOTTOM]
+CLOSING_M, REOPEN_M = 0.15, 0.5   # tool.closing_distance, tool.reopen_distance
+
+
+@pytest.mark.parametrize("gesture", FIG10)
+def test_fig10_gestures_stroke_forward_at_walking_pace(gesture):
+    """Camera -z is forward, the two-wand film's normal: the wands travel forward at 0.3-1.2 m/s."""
+    src = SyntheticSource(gesture, seed=0)
+    assert src.duration_s <= 12.0                                   # the scenes' input.duration_s
+    t, w, v = _wrists(src)
+    still = t <= 1.0
+    for h in (0, 1):
+        assert np.ptp(w[h][still], axis=0).max() < 1e-12                        # still for the first second
+        assert np.ptp(w[h][t >= src.duration_s - 1.0], axis=0).max() < 1e-12    # ... and the last
+        speed = np.linalg.norm(v[h], axis=1)
+        assert 0.3 <= speed.max() <= 1.2
+        forward = np.maximum(-np.diff(w[h][:, 2]), 0.0)
+        assert forward.sum() > 0.5                                 # net forward travel over the strokes
+        assert (-v[h][:, 2]).max() >= 0.3                          # at walking pace
+        stroking = -v[h][:, 2] > 0.15                              # while stroking forward: more forward
+        assert np.sum(forward[stroking]) > np.sum(np.abs(np.diff(w[h][:, 0]))[stroking])   # than sideways
+        assert np.ptp(w[h][:, 2]) > 0.25
+
+
+@pytest.mark.parametrize("gesture", [g for g in FIG10 if g is not Gesture.TWISTED_REDIRECTIONS])
+def test_fig10_bubble_gestures_close_the_loop_after_each_forward_stroke(gesture):
+    src = SyntheticSource(gesture, seed=0)
+    t, w, _ = _wrists(src, rate=30.0)
+    gap = np.linalg.norm(w[0] - w[1], axis=1)
+    closed = gap < CLOSING_M
+    starts = np.flatnonzero(closed[1:] & ~closed[:-1]) + 1
+    assert gap.min() > 0.09                                       # wrists holding wands never meet
+    assert len(starts) == 2                                       # two bubbles pinch off
+    assert all((gap[a:b] > REOPEN_M).any() for a, b in zip(starts[:-1], starts[1:]))   # a new film between
+    assert gap[-1] > REOPEN_M                                     # and the loop ends open
+    for s in starts:   # each closing ends a forward stroke: the bag is full when it pinches off
+        assert w[:, s, 2].mean() < w[:, max(s - 30, 0), 2].mean() - 0.15
+
+
+def test_twisted_redirections_twist_the_open_loop_ever_wider():
+    src = SyntheticSource(Gesture.TWISTED_REDIRECTIONS, seed=0)
+    ev = src.events_s
+    assert len(ev["left"]) == len(ev["right"]) >= 10
+    t, w, _ = _wrists(src)
+    assert np.linalg.norm(w[0] - w[1], axis=1).min() > REOPEN_M  # never closed: no bubble, the film bursts
+    corners = [np.argmin(np.abs(t - tc)) for tc in ev["left"]]
+    dy = np.array([w[0, k, 1] - w[1, k, 1] for k in corners])      # one hand up while the other is down
+    dz = np.array([w[0, k, 2] - w[1, k, 2] for k in corners])      # ... and one ahead of the other
+    assert np.all(np.sign(dy[1:]) == -np.sign(dy[:-1]))            # the twist flips at every corner
+    assert np.all(np.sign(dz) == -np.sign(dy))
+    assert abs(dy[-1]) > 2.5 * abs(dy[0])                          # increasingly twisted
+
+
+def test_up_down_goes_up_and_down_many_times_while_going_forward():
+    src = SyntheticSource(Gesture.UP_DOWN, seed=0)
+    t, w, v = _wrists(src)
+    vy = v[0][:, 1][np.abs(v[0][:, 1]) > 0.05]
+    assert np.sum(np.diff(np.sign(vy)) != 0) >= 8                  # many up-and-down reversals
+    for tc in src.events_s["left"][:4]:                            # each stroke also goes forward
+        k = int(np.argmin(np.abs(t - tc)))
+        assert v[0][k - 3, 2] < -0.3
+
+
+def test_lift_from_bottom_strokes_rise_from_low_to_high_and_forward():
+    src = SyntheticSource(Gesture.LIFT_FROM_BOTTOM, seed=0)
+    rest = src.truth_wrists(0.0)[0]
+    ev = src.events_s["left"]
+    assert len(ev) == 6                                            # two strokes of three sudden legs
+    for start in (0, 3):
+        t0 = ev[start] - 0.25                                      # on the first leg, just after the start
+        t1 = ev[start + 2]                                         # the top of the stroke
+        low, high = src.truth_wrists(t0)[0] - rest, src.truth_wrists(t1)[0] - rest
+        assert low[1] < -0.15 and high[1] > 0.1                    # up from the bottom ...
+        assert high[2] < low[2] - 0.2                              # ... and forward
+
+
+@pytest.mark.parametrize("gesture", [Gesture.ONE_HAND_CIRCLE, Gesture.BOTH_CIRCLE])
+def test_circling_hands_circle_in_a_plane_holding_the_forward_direction(gesture):
+    src = SyntheticSource(gesture, seed=0)
+    t, w, v = _wrists(src)
+    stroke = (t > 2.0) & (t < 3.0)                                 # the first stroke, before the hands close
+    for h, circles in ((0, True), (1, gesture is Gesture.BOTH_CIRCLE)):
+        vz, vy = v[h][stroke[:-1], 2], v[h][stroke[:-1], 1]
+        if circles:   # the hand goes up and down and, on the circle's back side, even backwards
+            assert vz.max() > 0.1 and vz.min() < -0.5 and vy.max() > 0.3 and vy.min() < -0.3
+            assert np.ptp(w[h][stroke, 0]) < 1e-9                   # in the sagittal (y-z) plane
+        else:         # straight forward
+            p = w[h][stroke]
+            chord = (p[-1] - p[0]) / np.linalg.norm(p[-1] - p[0])
+            off = (p - p[0]) - np.outer((p - p[0]) @ chord, chord)
+            assert vz.max() <= 0.0 and np.abs(off).max() < 1e-9 and chord[2] < -0.8
+
+
+def test_single_wand_lift_dips_the_ring_and_lifts_it_out():
+    src = SyntheticSource(Gesture.SINGLE_WAND_LIFT, seed=0)
+    t, w, v = _wrists(src)
+    y = w[1][:, 1] - w[1][0, 1]
+    low = int(np.argmin(y))
+    assert y[low] < -0.3                                           # down in the solution
+    assert y[low:].max() - y[low] > 0.7                            # lifted out of it
+    speed = np.linalg.norm(v[1], axis=1)
+    assert 0.3 <= speed.max() <= 1.2
+    assert np.linalg.norm(v[1][:low], axis=1).max() < 0.5          # the dip is slow, the lift brisk
+    assert w[0][:, 1].max() <= w[0][0, 1] + 1e-9                   # the free left hand only hangs down
 
 
 @pytest.mark.parametrize("gesture", list(Gesture))
@@ -50,7 +166,7 @@ def test_every_gesture_keeps_the_wrists_within_arm_reach(gesture):
     for s in list(src)[::5]:
         for side in ("left", "right"):
             d = np.linalg.norm(s.truth.position(f"wrist_{side}") - s.truth.position(f"shoulder_{side}"))
-            assert d < 0.6
+            assert d < 0.56
     moving = [np.linalg.norm(src.truth_wrists(t)[0] - src.truth_wrists(0.0)[0]) +
               np.linalg.norm(src.truth_wrists(t)[1] - src.truth_wrists(0.0)[1])
               for t in np.linspace(0, src.duration_s, 50)]
@@ -60,7 +176,8 @@ def test_every_gesture_keeps_the_wrists_within_arm_reach(gesture):
 def test_sudden_gestures_list_their_redirections():
     for g in (Gesture.TWISTED_REDIRECTIONS, Gesture.UP_DOWN, Gesture.LIFT_FROM_BOTTOM):
         assert len(SyntheticSource(g, 0).events_s["left"]) >= 2
-    assert SyntheticSource(Gesture.ONE_HAND_CIRCLE, 0).events_s["left"] == []
+    for g in (Gesture.STRAIGHT, Gesture.ONE_HAND_CIRCLE, Gesture.BOTH_CIRCLE):   # gentle (Fig. 10 a-c)
+        assert SyntheticSource(g, 0).events_s == {"left": [], "right": []}
 
 
 def _residual_rms(distance):

@@ -12,15 +12,21 @@ from bubble_ros.input.skeleton import JOINT_INDEX, JOINT_NAMES, SkeletonFrame, T
 
 
 class Gesture(Enum):
-    """Scripted wrist motions: Kim & Park 2017 Figure 10 a-f and the single-wand lift of Figs 11b/14c."""
+    """Scripted wrist motions: Kim & Park 2017 Figure 10 a-f and the single-wand lift of Figs 11b/14c.
 
-    STRAIGHT = "straight"                          # 10a: straight strokes, few redirections
-    ONE_HAND_CIRCLE = "one_hand_circle"            # 10b: left hand circles, right hand straight
-    BOTH_CIRCLE = "both_circle"                    # 10c: both hands circle
-    TWISTED_REDIRECTIONS = "twisted_redirections"  # 10d: sudden, twisted redirections
-    UP_DOWN = "up_down"                            # 10e: many sudden up-and-down moves
-    LIFT_FROM_BOTTOM = "lift_from_bottom"          # 10f: both hands lifted from the bottom
-    SINGLE_WAND_LIFT = "single_wand_lift"          # 11b/14c: one hand lifts a single wand
+    The two-wand film spans the wands left-right, so its normal is the visitor's forward direction (-z in
+    camera axes): the Fig. 10 gestures stroke the wands forward at 0.3-1 m/s (the film billows behind the
+    wire) and, where the paper shows a bubble, close the hands below tool.closing_distance at the end of
+    the stroke so it pinches off.
+    """
+
+    STRAIGHT = "straight"                          # 10a: straight forward strokes, few redirections
+    ONE_HAND_CIRCLE = "one_hand_circle"            # 10b: left hand circles (in a plane with forward), right straight
+    BOTH_CIRCLE = "both_circle"                    # 10c: both hands circle while stroking forward
+    TWISTED_REDIRECTIONS = "twisted_redirections"  # 10d: sudden, increasingly twisted redirections: the film bursts
+    UP_DOWN = "up_down"                            # 10e: many sudden up-and-down moves while going forward
+    LIFT_FROM_BOTTOM = "lift_from_bottom"          # 10f: both hands lifted from the bottom, up and forward
+    SINGLE_WAND_LIFT = "single_wand_lift"          # 11b/14c: one hand dips the ring and lifts it out
     BLOW_AND_CLOSE = "blow_and_close"              # demo: sweep the open loop to inflate, close it, reopen (x3)
 
 
@@ -28,6 +34,9 @@ Offset = Callable[[float], np.ndarray]
 
 BLOW_CYCLES = 3
 CLOSED_WRIST_GAP_M = 0.11   # wrists holding wands meet no closer than ~0.1-0.15 m (tool.closing_distance 0.15)
+FIG10_BUBBLES = 2           # blow-and-close strokes of the Fig. 10 gestures that end in a bubble
+REOPEN_GAP_M = 0.46         # wrist gap a reopening loop reaches quickly, just below tool.reopen_distance 0.5 m
+_PLANES = {"xy": (0, 1), "yz": (1, 2), "xz": (0, 2)}   # circle planes (camera axes)
 
 
 def _min_jerk(tau: float) -> float:
@@ -85,15 +94,48 @@ class _Track:
                 self.events_s.append(t0 + duration)
         return self
 
-    def circle(self, centre: tuple[float, float, float], turns: float, duration: float, sign: float) -> "_Track":
-        """Circle in the frontal (x-y) plane about centre, starting at the current point, min-jerk angle."""
-        start, t0, c = self.end_point().copy(), self.end_s, np.asarray(centre, float)
-        r0 = start - c
-        radius, phase = float(np.hypot(r0[0], r0[1])), float(np.arctan2(r0[1], r0[0]))
+    def stroke(self, points: list[tuple[float, float, float]], duration: float) -> "_Track":
+        """Straight legs through points, min-jerk in arc length (still at both ends): gentle redirections."""
+        t0 = self.end_s
+        pts = np.vstack([self.end_point()] + [np.asarray(q, float) for q in points])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
 
         def f(t: float, t0=t0) -> np.ndarray:
-            ang = phase + sign * 2.0 * np.pi * turns * _min_jerk((t - t0) / duration)
-            return np.array([c[0] + radius * np.cos(ang), c[1] + radius * np.sin(ang), start[2]])
+            s = arc[-1] * _min_jerk((t - t0) / duration)
+            return np.array([np.interp(s, arc, pts[:, d]) for d in range(3)])
+        self.segments.append((t0, t0 + duration, f))
+        return self
+
+    def close_over(self, inward: float, closing: float) -> "_Track":
+        """Over the last `closing` s of the track so far, x also moves by `inward` (min-jerk): the hands meet."""
+        tc = self.end_s - closing
+
+        def shifted(f: Offset) -> Offset:
+            def g(t: float) -> np.ndarray:
+                p = np.array(f(t), float)
+                p[0] += inward * _min_jerk((t - tc) / closing)
+                return p
+            return g
+        self.segments = [(t0, t1, shifted(f) if t1 > tc else f) for t0, t1, f in self.segments]
+        return self
+
+    def circle(self, centre: tuple[float, float, float], turns: float, duration: float, sign: float,
+               plane: str = "xy", drift: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> "_Track":
+        """Circle about centre in `plane` (frontal xy, sagittal yz holding the forward axis, horizontal xz),
+        starting at the current point; angle and centre drift (added to the centre, min-jerk) over duration."""
+        start, t0, c = self.end_point().copy(), self.end_s, np.asarray(centre, float)
+        i, j = _PLANES[plane]
+        shift = np.asarray(drift, float)
+        r0 = start - c
+        radius, phase = float(np.hypot(r0[i], r0[j])), float(np.arctan2(r0[j], r0[i]))
+
+        def f(t: float, t0=t0) -> np.ndarray:
+            u = _min_jerk((t - t0) / duration)
+            ang = phase + sign * 2.0 * np.pi * turns * u
+            p = start + shift * u
+            p[i] = c[i] + shift[i] * u + radius * np.cos(ang)
+            p[j] = c[j] + shift[j] * u + radius * np.sin(ang)
+            return p
         self.segments.append((t0, t0 + duration, f))
         return self
 
@@ -104,41 +146,104 @@ class _Track:
         return self.end_point()
 
 
+_REST = (0.0, 0.0, 0.0)
+_DRAWN_BACK = (0.0, 0.04, 0.17)     # hands drawn back towards the chest, ready for a forward stroke
+_CIRCLE_BACK = (0.0, 0.04, 0.15)
+_UP_DOWN_BACK = (0.0, 0.10, 0.17)
+_LOW = (0.0, -0.28, 0.14)           # hands low and near the body: lift_from_bottom starts here
+_RING_LOW = (-0.05, -0.35, 0.20)    # single_wand_lift: the ring down in the solution
+
+
+def _closing_inward() -> float:
+    """x each wrist moves inward so the rest gap closes to CLOSED_WRIST_GAP_M."""
+    return 0.5 * (float(_REST_WRIST["right"][0] - _REST_WRIST["left"][0]) - CLOSED_WRIST_GAP_M)
+
+
+def _reopen(tr: _Track, side: float) -> _Track:
+    """Open the closed loop back to rest: quickly to REOPEN_GAP_M, then slowly, so the new film (meshed
+    once the gap passes tool.reopen_distance) is not stretched thin by a fast opening."""
+    nearly = 0.5 * (float(_REST_WRIST["right"][0] - _REST_WRIST["left"][0]) - REOPEN_GAP_M)
+    return tr.min_jerk((side * nearly, 0.0, 0.0), 0.8).min_jerk(_REST, 0.5)
+
+
+def _after_bubble(tr: _Track, side: float, k: int, ready: tuple[float, float, float], watch_s: float = 1.4,
+                  ready_s: float = 1.2) -> None:
+    """After the k-th closing: hold while the bubble floats off, reopen at rest and (not after the last)
+    get ready for the next stroke."""
+    tr.hold(watch_s if k + 1 < FIG10_BUBBLES else 0.6)
+    _reopen(tr, side)
+    if k + 1 < FIG10_BUBBLES:
+        tr.hold(0.3).min_jerk(ready, ready_s)
+
+
 def _tracks(gesture: Gesture) -> tuple[_Track, _Track]:
-    """Left and right wrist offsets (metres, camera axes) from the rest pose; 1 s still at both ends."""
+    """Left and right wrist offsets (metres, camera axes) from the rest pose; 1 s still at both ends.
+
+    Camera axes: x right, y up, z away from the camera; the visitor faces the camera, so -z is forward,
+    along the normal of the two-wand film. Wrists stay within ~0.55 m of the shoulders (the arm's reach).
+    """
     left, right = _Track(), _Track()
     left.segments.append((0.0, 1.0, lambda t: np.zeros(3)))
     right.segments.append((0.0, 1.0, lambda t: np.zeros(3)))
+    sides = ((left, 1.0), (right, -1.0))   # +1: inward is +x for the left wrist
+    inward = _closing_inward()
     if gesture is Gesture.STRAIGHT:
-        for tr, s in ((left, 1.0), (right, 1.0)):
-            tr.min_jerk((0.25 * s, 0.1, 0.05), 1.5).hold(1.0).min_jerk((0.0, 0.0, 0.0), 1.5).hold(1.0)
-    elif gesture is Gesture.ONE_HAND_CIRCLE:
-        left.circle((0.2, 0.0, 0.0), 2.0, 4.0, +1.0).hold(1.0)
-        right.min_jerk((0.2, 0.1, 0.05), 2.0).min_jerk((0.0, 0.0, 0.0), 2.0).hold(1.0)
-    elif gesture is Gesture.BOTH_CIRCLE:
-        left.circle((0.2, 0.0, 0.0), 2.0, 4.0, +1.0).hold(1.0)
-        right.circle((-0.2, 0.0, 0.0), 2.0, 4.0, -1.0).hold(1.0)
+        # draw back, then a straight 0.36 m forward stroke (one gentle redirection upwards, peak 0.67 m/s)
+        # closing over its last 0.5 s: the bag grows straight and pinches off; twice
+        for tr, side in sides:
+            tr.min_jerk(_DRAWN_BACK, 1.2)
+            for k in range(FIG10_BUBBLES):
+                tr.stroke([(0.0, 0.07, -0.01), (0.0, 0.12, -0.18)], 1.0).close_over(side * inward, 0.5)
+                _after_bubble(tr, side, k, _DRAWN_BACK)
+    elif gesture in (Gesture.ONE_HAND_CIRCLE, Gesture.BOTH_CIRCLE):
+        # 1.5 turns of a 6 cm circle in the sagittal (y-z) plane while the centre drifts 0.27 m forward
+        # (up to ~1 m/s); the other hand (ONE_HAND_CIRCLE) strokes straight forward to the mirror point
+        for tr, _ in sides:
+            tr.min_jerk(_CIRCLE_BACK, 1.0)
+        for k in range(FIG10_BUBBLES):
+            for tr, _ in sides:
+                if tr is left or gesture is Gesture.BOTH_CIRCLE:
+                    tr.circle((0.0, 0.10, 0.15), 1.5, 1.5, -1.0, plane="yz", drift=(0.0, 0.03, -0.27))
+            if gesture is Gesture.ONE_HAND_CIRCLE:
+                x, y, z = left.end_point()
+                right.stroke([(-x, y, z)], 1.5)
+            for tr, side in sides:
+                tr.close_over(side * inward, 0.5)
+                _after_bubble(tr, side, k, _CIRCLE_BACK, watch_s=1.0, ready_s=1.0)
     elif gesture is Gesture.TWISTED_REDIRECTIONS:
-        zig = [(0.25, 0.15, 0.0), (0.05, 0.30, -0.10), (0.30, 0.05, -0.15), (0.0, 0.25, 0.05),
-               (0.28, -0.05, -0.10), (0.10, 0.22, 0.0), (0.32, 0.12, -0.12), (0.0, 0.0, 0.0)]
-        zig = zig + [(0.6 * x, 0.8 * y, z) for x, y, z in zig]
-        left.polyline(zig, 1.2).hold(1.0)
-        right.hold(0.25).polyline([(-x, y, z) for x, y, z in reversed(zig[:-1])] + [(0.0, 0.0, 0.0)], 1.2)
+        # twelve constant 1.1 m/s strokes with sudden corners, 0.25-0.36 m forward in all; the hands swing
+        # in opposite phase (one up and ahead while the other is down and behind), ever wider: the loop
+        # twists and the film bursts
+        n = 12
+        for tr, side in sides:
+            tr.min_jerk((0.0, 0.06, 0.17), 1.0)
+            pts = []
+            for k in range(1, n + 1):
+                a = 0.03 + 0.08 * k / n
+                s = side * (-1.0) ** k
+                pts.append((side * 0.3 * a * s, 0.08 + a * s, 0.17 - 0.30 * k / n - 0.5 * a * s))
+            tr.polyline(pts, 1.1).hold(0.6).min_jerk(_REST, 1.2)
     elif gesture is Gesture.UP_DOWN:
-        pts = []
-        for k in range(5):
-            pts += [(0.03 * k, 0.2, -0.05), (0.03 * k, -0.2, -0.05)]
-        pts += [(0.0, 0.0, 0.0)]
-        left.polyline(pts, 0.8).hold(1.0)
-        right.polyline([(-x, y, z) for x, y, z in pts], 0.8).hold(1.0)
+        # five sudden up-and-down strokes at 0.8 m/s while going 0.34 m forward (0.6 m/s forward),
+        # closing over the last 0.6 s; twice
+        pts = [(0.0, 0.16 if j % 2 else 0.06, _UP_DOWN_BACK[2] - 0.34 * j / 5) for j in range(1, 6)]
+        for tr, side in sides:
+            tr.min_jerk(_UP_DOWN_BACK, 1.0)
+            for k in range(FIG10_BUBBLES):
+                tr.polyline(pts, 0.8).close_over(side * inward, 0.6)
+                _after_bubble(tr, side, k, _UP_DOWN_BACK, watch_s=1.2, ready_s=1.0)
     elif gesture is Gesture.LIFT_FROM_BOTTOM:
-        for tr in (left, right):
-            tr.min_jerk((0.0, -0.3, 0.2), 1.0).hold(0.5).polyline([(0.0, 0.35, 0.0)], 0.8).hold(1.0)
-            tr.min_jerk((0.0, -0.3, 0.2), 1.5).polyline([(0.0, 0.35, 0.0)], 1.2).hold(1.0)
+        # from low near the body, sudden strokes up and forward (0.7 m/s, two corners), closing over the
+        # last 0.6 s: the bag hangs below the rising wands (tilted downward); twice
+        for tr, side in sides:
+            tr.min_jerk(_LOW, 1.5)
+            for k in range(FIG10_BUBBLES):
+                tr.polyline([(0.0, -0.12, 0.04), (0.0, 0.04, -0.09), (0.0, 0.13, -0.17)], 0.7)
+                tr.close_over(side * inward, 0.6)
+                _after_bubble(tr, side, k, _LOW, ready_s=1.5)
     elif gesture is Gesture.BLOW_AND_CLOSE:
         # camera axes: x right, y up, z away from the camera; the visitor faces the camera, so -z is forward
-        inward = 0.5 * (float(_REST_WRIST["right"][0] - _REST_WRIST["left"][0]) - CLOSED_WRIST_GAP_M)
-        for tr, side in ((left, 1.0), (right, -1.0)):
+        for tr, side in sides:
             for _ in range(BLOW_CYCLES):
                 tr.min_jerk((0.0, 0.0, 0.10), 0.6)                  # draw the open loop back towards the body
                 # sweep forward and up (the film inflates) and, over the last 0.5 s, bring the hands together
@@ -146,15 +251,20 @@ def _tracks(gesture: Gesture) -> tuple[_Track, _Track]:
                 tr.hold(0.4)                                        # the bubble pinches off and floats away
                 tr.min_jerk((0.0, 0.0, 0.0), 0.7)                   # open again: a new film forms
     elif gesture is Gesture.SINGLE_WAND_LIFT:
-        left.min_jerk((0.1, -0.32, 0.3), 1.0).hold(5.5)
-        right.min_jerk((-0.05, -0.3, 0.2), 1.0).hold(0.5).min_jerk((-0.2, 0.4, 0.0), 2.0).hold(0.5)
-        right.min_jerk((0.1, 0.35, -0.1), 1.0).hold(1.0)
+        # the right hand dips the ring slowly into the solution, holds it there, lifts it 0.8 m straight up
+        # out of it (peak 1.1 m/s, along the ring's normal: the film bags below) and holds it up; the left
+        # hand hangs at the side
+        left.min_jerk((0.1, -0.32, 0.3), 1.0)
+        right.min_jerk(_RING_LOW, 2.0).hold(0.5).stroke([(-0.05, 0.45, 0.0)], 1.4).hold(2.0)
     else:  # pragma: no cover - exhaustive over Gesture
         raise InputError(f"unknown gesture {gesture!r}")
     end = max(left.end_s, right.end_s)
     for tr in (left, right):
         if tr.end_s < end:
             tr.hold(end - tr.end_s)
+    if gesture is not Gesture.BLOW_AND_CLOSE:
+        for tr in (left, right):
+            tr.hold(1.0)
     return left, right
 
 
