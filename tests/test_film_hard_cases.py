@@ -301,7 +301,8 @@ def test_random_smooth_gestures_with_table2_parameters_stay_plausible(seed, peak
                                    "air_transfer": {"lambda_air": lambda_air}, "drainage": {"sticky": sticky},
                                    "bursting": {"lambda_thi": lambda_thi}})
     sim = Simulation(scene)
-    controls = random_smooth(sim.tool, seed=seed, peak_speed=peak, duration=1.0, frame_dt=scene.frame_dt)
+    controls = list(random_smooth(sim.tool, seed=seed, peak_speed=peak, duration=1.0, frame_dt=scene.frame_dt))
+    hands = max(float(np.linalg.norm(v)) for c in controls for v in (c.left_velocity, c.right_velocity))
+    assert hands <= peak * (1 + 1e-6) + 1e-9           # the gesture itself (the report also counts the wire)
     rep = run_case(sim, controls, frame_dt=scene.frame_dt, case=f"random seed={seed} peak={peak:.2f}")
-    assert rep.wand_speed_max <= 2.0 + 1e-9
     assert_plausible(rep)

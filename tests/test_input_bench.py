@@ -38,8 +38,9 @@ def test_jitter_is_the_rms_of_the_added_noise(truth_and_source):
 def test_overshoot_is_zero_for_the_truth_and_positive_for_a_run_past_the_corner(truth_and_source):
     truth, src = truth_and_source
     assert overshoot_mm(_run(truth, src), truth, src.events_s) == pytest.approx(0.0, abs=1e-6)
-    # a lagging copy never passes the corner; a 0.1 s linear extrapolation runs on by up to 0.1 s × 0.8 m/s
-    assert overshoot_mm(_run(truth, src, delay_s=0.1), truth, src.events_s) == pytest.approx(0.0, abs=1e-6)
+    # a lagging copy never passes the corner (up to micrometres where the legs curve as the hands close at the
+    # end of a stroke); a 0.1 s linear extrapolation runs on by up to 0.1 s × 0.8 m/s
+    assert overshoot_mm(_run(truth, src, delay_s=0.1), truth, src.events_s) == pytest.approx(0.0, abs=0.1)
     now, before = _run(truth, src), _run(truth, src, delay_s=0.1)
     ahead = Run(now.t, 2 * now.est - before.est, now.measured)
     assert 40.0 < overshoot_mm(ahead, truth, src.events_s) <= 80.0 + 1e-6   # frames sample the peak

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from bubble_ros.input.bodies import BodySelectorConfig
 from bubble_ros.input.errors import InputError
 from bubble_ros.input.filters import FilterMethod
 from bubble_ros.input.pipeline import HandInput
@@ -9,7 +10,9 @@ from bubble_ros.input.synthetic import Gesture, SyntheticSource
 
 
 def test_second_visitor_never_takes_the_wands_and_lost_frames_hold():
-    hi = HandInput()
+    # the selector forgets a driver unseen longer than its timeout (then the next body may drive, by design);
+    # a timeout above the noise model's longest body loss (30 frames, 1 s) keeps this about brief losses
+    hi = HandInput(selector=BodySelectorConfig(timeout_s=1.5))
     ids, held = set(), 0
     for s in SyntheticSource(Gesture.BOTH_CIRCLE, seed=1, second_visitor=True):
         e = hi.step(s.noisy, s.truth.stamp_ns)

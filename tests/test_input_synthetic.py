@@ -39,11 +39,11 @@ def test_stamps_are_integer_ns_at_the_rate_and_truth_follows_the_script():
     # still for the first second, then the hands are drawn back (+z) and stroked forward (-z, the film normal)
     wl0, _ = src.truth_wrists(0.0)
     wl1, _ = src.truth_wrists(0.9)
-    wl2, _ = src.truth_wrists(2.2)
-    wl3, _ = src.truth_wrists(3.2)
+    wl2, _ = src.truth_wrists(2.5)
+    wl3, _ = src.truth_wrists(3.5)
     np.testing.assert_allclose(wl0, wl1)
-    assert wl2[2] - wl0[2] == pytest.approx(0.17, abs=1e-9)
-    assert wl2[2] - wl3[2] == pytest.approx(0.35, abs=1e-9)
+    assert wl2[2] - wl0[2] == pytest.approx(0.18, abs=1e-9)
+    assert wl2[2] - wl3[2] == pytest.approx(0.36, abs=1e-9)
 
 
 def _wrists(src, rate=120.0):
@@ -78,7 +78,24 @@ def test_fig10_gestures_stroke_forward_at_walking_pace(gesture):
         assert np.ptp(w[h][:, 2]) > 0.25
 
 
-@pytest.mark.parametrize("gesture", [g for g in FIG10 if g is not Gesture.TWISTED_REDIRECTIONS])
+def test_straight_strokes_grow_the_bag_straight_on_the_open_loop():
+    src = SyntheticSource(Gesture.STRAIGHT, seed=0)
+    t, w, v = _wrists(src)
+    assert np.linalg.norm(w[0] - w[1], axis=1).min() > REOPEN_M   # the film stays on the wire (fig8 drains it)
+    np.testing.assert_allclose(w[0][:, 1:], w[1][:, 1:])          # both hands together, mirrored in x
+    assert np.ptp(w[0][:, 0]) < 1e-12                               # no sideways motion at all
+    fast = -v[0][:, 2] > 0.3
+    starts = np.flatnonzero(fast[1:] & ~fast[:-1]) + 1
+    assert len(starts) == 2                                        # two forward strokes ...
+    for a in starts:
+        b = a + int(np.argmax(~fast[a:]))
+        seg = w[0][a - 40:b + 40]                                  # ... each 0.36 m, nearly straight
+        assert seg[0, 2] - seg[-1, 2] > 0.3
+        assert np.ptp(seg[:, 1]) < 0.1
+    assert np.all(-v[0][:, 2] < 0.7) and np.all(v[0][:, 2] < 0.35)   # returns slower than the strokes
+
+
+@pytest.mark.parametrize("gesture", [g for g in FIG10 if g not in (Gesture.STRAIGHT, Gesture.TWISTED_REDIRECTIONS)])
 def test_fig10_bubble_gestures_close_the_loop_after_each_forward_stroke(gesture):
     src = SyntheticSource(gesture, seed=0)
     t, w, _ = _wrists(src, rate=30.0)

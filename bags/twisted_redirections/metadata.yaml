@@ -4,10 +4,10 @@ rosbag2_bagfile_information:
   relative_file_paths:
   - twisted_redirections_0.mcap
   duration:
-    nanoseconds: 5933333333
+    nanoseconds: 6600000000
   starting_time:
     nanoseconds_since_epoch: 1000000000
-  message_count: 328
+  message_count: 395
   topics_with_message_count:
   - topic_metadata:
       name: /bubble/skeleton
@@ -15,14 +15,14 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles: ''
       type_description_hash: RIHS01_b539289e35b94790ae8e036692e8eef5cdf71076889a262b9b0382538076dceb
-    message_count: 149
+    message_count: 196
   - topic_metadata:
       name: /bubble/skeleton/ground_truth
       type: bubble_ros_msgs/msg/Skeleton
       serialization_format: cdr
       offered_qos_profiles: ''
       type_description_hash: RIHS01_b539289e35b94790ae8e036692e8eef5cdf71076889a262b9b0382538076dceb
-    message_count: 179
+    message_count: 199
   compression_format: ''
   compression_mode: ''
   files:
@@ -30,7 +30,7 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 1000000000
     duration:
-      nanoseconds: 5933333333
-    message_count: 328
+      nanoseconds: 6600000000
+    message_count: 395
   custom_data: null
   ros_distro: jazzy

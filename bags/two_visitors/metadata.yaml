@@ -4,10 +4,10 @@ rosbag2_bagfile_information:
   relative_file_paths:
   - two_visitors_0.mcap
   duration:
-    nanoseconds: 6000000000
+    nanoseconds: 11800000000
   starting_time:
     nanoseconds_since_epoch: 1000000000
-  message_count: 535
+  message_count: 1029
   topics_with_message_count:
   - topic_metadata:
       name: /bubble/skeleton
@@ -15,14 +15,14 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles: ''
       type_description_hash: RIHS01_b539289e35b94790ae8e036692e8eef5cdf71076889a262b9b0382538076dceb
-    message_count: 354
+    message_count: 674
   - topic_metadata:
       name: /bubble/skeleton/ground_truth
       type: bubble_ros_msgs/msg/Skeleton
       serialization_format: cdr
       offered_qos_profiles: ''
       type_description_hash: RIHS01_b539289e35b94790ae8e036692e8eef5cdf71076889a262b9b0382538076dceb
-    message_count: 181
+    message_count: 355
   compression_format: ''
   compression_mode: ''
   files:
@@ -30,7 +30,7 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 1000000000
     duration:
-      nanoseconds: 6000000000
-    message_count: 535
+      nanoseconds: 11800000000
+    message_count: 1029
   custom_data: null
   ros_distro: jazzy

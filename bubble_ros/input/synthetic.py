@@ -1,6 +1,7 @@
 """Scripted gestures of the paper (Figs 10a-f, 11b/14c) on a standing body, plus a seeded Kinect-like noise model."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Callable, Iterator
@@ -147,7 +148,7 @@ class _Track:
 
 
 _REST = (0.0, 0.0, 0.0)
-_DRAWN_BACK = (0.0, 0.04, 0.17)     # hands drawn back towards the chest, ready for a forward stroke
+_DRAWN_BACK = (0.0, 0.02, 0.18)     # hands drawn back towards the chest, ready for a forward stroke
 _CIRCLE_BACK = (0.0, 0.04, 0.15)
 _UP_DOWN_BACK = (0.0, 0.10, 0.17)
 _LOW = (0.0, -0.28, 0.14)           # hands low and near the body: lift_from_bottom starts here
@@ -188,13 +189,14 @@ def _tracks(gesture: Gesture) -> tuple[_Track, _Track]:
     sides = ((left, 1.0), (right, -1.0))   # +1: inward is +x for the left wrist
     inward = _closing_inward()
     if gesture is Gesture.STRAIGHT:
-        # draw back, then a straight 0.36 m forward stroke (one gentle redirection upwards, peak 0.67 m/s)
-        # closing over its last 0.5 s: the bag grows straight and pinches off; twice
-        for tr, side in sides:
-            tr.min_jerk(_DRAWN_BACK, 1.2)
-            for k in range(FIG10_BUBBLES):
-                tr.stroke([(0.0, 0.07, -0.01), (0.0, 0.12, -0.18)], 1.0).close_over(side * inward, 0.5)
-                _after_bubble(tr, side, k, _DRAWN_BACK)
+        # the bubble grows straight on the wands: two straight 0.36 m forward strokes (one gentle
+        # redirection, peak 0.68 m/s; the bag billows behind the wire), each followed by a pause and a slow
+        # return (peak 0.34 m/s); the loop stays open, so the film (fig8 drains it) stays on the wire
+        for tr, _ in sides:
+            tr.min_jerk(_DRAWN_BACK, 1.5)
+            for k in range(2):
+                tr.stroke([(0.0, 0.06, 0.0), (0.0, 0.09, -0.18)], 1.0).hold(1.0 if k == 0 else 1.8)
+                tr.min_jerk(_DRAWN_BACK if k == 0 else _REST, 2.0 if k == 0 else 1.5)
     elif gesture in (Gesture.ONE_HAND_CIRCLE, Gesture.BOTH_CIRCLE):
         # 1.5 turns of a 6 cm circle in the sagittal (y-z) plane while the centre drifts 0.27 m forward
         # (up to ~1 m/s); the other hand (ONE_HAND_CIRCLE) strokes straight forward to the mirror point
@@ -263,8 +265,10 @@ def _tracks(gesture: Gesture) -> tuple[_Track, _Track]:
         if tr.end_s < end:
             tr.hold(end - tr.end_s)
     if gesture is not Gesture.BLOW_AND_CLOSE:
+        # 1 s still, and the script ends on a whole 0.1 s (a frame of both the 30 Hz camera and 50 Hz film)
+        still = 1.0 + (math.ceil(round(10.0 * (end + 1.0), 6)) / 10.0 - (end + 1.0))
         for tr in (left, right):
-            tr.hold(1.0)
+            tr.hold(still)
     return left, right
 
 
