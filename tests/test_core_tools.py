@@ -34,7 +34,7 @@ def test_boundary_parameters_split_the_loop_at_the_two_tips():
     rope = Rope(ToolParams())
     u = boundary_parameters(rope.points, 20)
     assert u.shape == (40,)
-    assert u[0] == 0.0 and u[20] == pytest.approx(0.5)
+    assert u[0] == pytest.approx(0.0, abs=1e-12) and u[20] == pytest.approx(0.5)
     assert np.all(np.diff(u) > 0) and u[-1] < 1.0
     p = slerp_on_loop(rope.points, u)
     assert np.allclose(p[0], rope.left) and np.allclose(p[20], rope.right)

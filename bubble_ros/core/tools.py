@@ -256,6 +256,20 @@ LIMIT_WORK = 2048        # ... fewer on long ropes: at most this many strand poi
 LIMIT_SLACK = 1e-9       # a segment may exceed its limit by this fraction (rounding)
 
 
+@njit(cache=True, inline="always")
+def _pull_within(x, i, anchor, limit):  # pragma: no cover - numba
+    """Move point i toward point `anchor` until they are at most `limit` apart."""
+    d0 = x[i, 0] - x[anchor, 0]
+    d1 = x[i, 1] - x[anchor, 1]
+    d2 = x[i, 2] - x[anchor, 2]
+    length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if length > limit:
+        f = limit / length
+        x[i, 0] = x[anchor, 0] + f * d0
+        x[i, 1] = x[anchor, 1] + f * d1
+        x[i, 2] = x[anchor, 2] + f * d2
+
+
 @njit(cache=True)
 def _limit_strand(x, limit, start, m, rounds, slack):
     """Hold the segments of the strand of points (start + j) % n, j = 0..m (both ends pinned) within limit.
@@ -284,29 +298,11 @@ def _limit_strand(x, limit, start, m, rounds, slack):
         if r == rounds:
             break
         for j in range(1, m):                      # forward: point j follows point j-1 over segment j-1
-            i = (start + j) % n
             p = (start + j - 1) % n
-            d0 = x[i, 0] - x[p, 0]
-            d1 = x[i, 1] - x[p, 1]
-            d2 = x[i, 2] - x[p, 2]
-            length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            if length > limit[p]:
-                f = limit[p] / length
-                x[i, 0] = x[p, 0] + f * d0
-                x[i, 1] = x[p, 1] + f * d1
-                x[i, 2] = x[p, 2] + f * d2
+            _pull_within(x, (start + j) % n, p, limit[p])
         for j in range(m - 1, 0, -1):              # backward: point j follows point j+1 over segment j
             i = (start + j) % n
-            q = (start + j + 1) % n
-            d0 = x[i, 0] - x[q, 0]
-            d1 = x[i, 1] - x[q, 1]
-            d2 = x[i, 2] - x[q, 2]
-            length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            if length > limit[i]:
-                f = limit[i] / length
-                x[i, 0] = x[q, 0] + f * d0
-                x[i, 1] = x[q, 1] + f * d1
-                x[i, 2] = x[q, 2] + f * d2
+            _pull_within(x, i, (start + j + 1) % n, limit[i])
     # straight chord s_j = A + (sum of limits before j / sum of limits) (B - A): blend x towards it by the
     # smallest lam in [0, 1] that brings every segment within its limit (each segment's bound is convex in lam)
     a = (start) % n
