@@ -24,6 +24,10 @@ CONSOLE_SCRIPTS = [
     "bench_film = bubble_ros.apps.bench_film:main",
     "bench_input = bubble_ros.apps.bench_input:main",
     "bench_plausibility = bubble_ros.apps.bench_plausibility:main",
+    "bubble_soak = bubble_ros.apps.soak:main",
+    "bench_flood = bubble_ros.apps.bench_flood:main",
+    "bubble_installation = bubble_ros.apps.installation:main",
+    "bench_restart = bubble_ros.apps.bench_restart:main",
 ]
 
 setup(

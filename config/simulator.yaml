@@ -5,4 +5,9 @@ simulator:
     frame_id: world
     max_catchup_frames: 25
     threads: 1                   # numba threads; more only on a machine with cores to spare
-    diagnostics_every: 10
+    lossless: false              # true: keep every wand message (bit-exact replays); false: step to the newest
+    diagnostics_period_s: 1.0
+    input_timeout_s: 5.0         # no wand message this long: diagnostics WARN
+    film_lost_s: 5.0             # no film this long while stepping: diagnostics WARN
+    min_real_time_factor: 0.9    # simulated/wall seconds below this while behind the input: WARN
+    frame_budget_s: 0.05         # most stepping per wand message when behind (rest jumped): meshes at ~20 Hz

@@ -6,6 +6,9 @@ stabilizer:
     hold_after_s: 1.0            # nobody tracked this long: keep publishing held wands
     hold_rate_hz: 30.0
     diagnostics_period_s: 1.0
+    max_rate_hz: 60.0            # most wand messages per second, whatever the skeleton rate (newest wins)
+    input_timeout_s: 10.0        # no skeleton at all this long: diagnostics ERROR
+    no_visitor_s: 60.0           # skeletons but nobody tracked this long: diagnostics WARN
     # Camera pose in the world (REP-103, z up). Kinect camera space: x sensor's left, y up, z away.
     camera_translation_m: [-2.5, 0.0, 1.05]
     camera_rotation: rpy         # rpy | quaternion
@@ -17,6 +20,8 @@ stabilizer:
     max_speed_mps: 8.0
     max_accel_mps2: 150.0
     max_gap_s: 0.5               # a longer gap resets the filter
+    future_margin_s: 2.0         # a skeleton stamped further ahead of this node's clock is rejected
+    reset_gap_s: 0.5             # a longer jump back (restarted camera, clock step) resyncs: filters reset
     inferred_weight: 0.3         # inferred joints count this much; lost joints hold the wand
     method: one_euro             # one_euro | bspline_foaw (the paper's) | holt (Kinect SDK) | none
     bspline:

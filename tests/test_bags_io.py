@@ -175,7 +175,7 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     assert child.returncode == -signal.SIGKILL
     history = [(int(c), float(t)) for c, t in (line.split() for line in progress.read_text().splitlines() if " " in line)]
     safe = max(count for count, at in history if at <= killed_at - 1.0)
-    assert not (bag / METADATA_FILE).exists()
+    assert (bag / METADATA_FILE).exists()  # rewritten with every flush (plain readers open a killed bag)
 
     reader = BagReader(bag)
     frames = [int(obj.frame_id) for _, _, _, obj in reader.decoded()]

@@ -6,7 +6,8 @@ from bubble_ros.input.bodies import BodySelectorConfig
 from bubble_ros.input.stabilizer import StabilizerConfig
 from bubble_ros.paths import data_path
 
-NODE_ONLY = {"frame_id", "hold_after_s", "hold_rate_hz", "diagnostics_period_s"}
+NODE_ONLY = {"frame_id", "hold_after_s", "hold_rate_hz", "diagnostics_period_s", "max_rate_hz", "input_timeout_s",
+             "no_visitor_s"}
 
 
 def _flat(mapping, prefix=""):

@@ -84,8 +84,10 @@ def _light_default_scene(tmp_path) -> Path:
 def test_bag_drives_the_four_process_graph(node_procs, probe, tmp_path):
     assert BAG.is_dir(), "bags/straight is missing: run `make bags`"
     rrd = tmp_path / "graph.rrd"
+    # lossless: every wand is stepped, so the mesh count does not depend on the machine's speed (the default
+    # newest-wins input is tested under a flood in test_graph_rates.py).
     sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")],
-                     scene=str(_light_default_scene(tmp_path)))
+                     scene=str(_light_default_scene(tmp_path)), lossless=True)
     stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")])
     viz = node_procs("visualizer", rrd_path=str(rrd), film_interval_s=0.0)
     # The simulator compiles its kernels (numba cache) on first start: wait until it subscribes.
@@ -173,7 +175,9 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
     n_wands = sum(1 for _, k, _ in expected if k == 0)
     last_stamp = offline[-1].stamp_ns
     for attempt in range(2):  # best effort may drop a skeleton on a loaded machine: then run the graph again
-        sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")])
+        # lossless: every wand message is stepped (the live default steps to the newest and skips the rest).
+        sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")],
+                         lossless=True)
         # No held-wand messages: on a loaded machine a stalled publisher could otherwise trigger them.
         stab = node_procs("stabilizer", args=["--ros-args", "--params-file", str(REPO / "config" / "stabilizer.yaml")],
                           hold_after_s=60.0)
@@ -183,7 +187,8 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
         probe.meshes.clear()
         skel = node_procs("skeleton_publisher", source="bag", bag_path=str(bag), speed=0.5)
         assert probe.spin_until(lambda: skel.proc.poll() is not None, 120) and skel.proc.returncode == 0, skel.log()
-        probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_stamp, 30)
+        # lossless: the simulator steps every queued wand; on a loaded machine that takes a while
+        probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_stamp, 180)
         live = sorted(
             [(conv.stamp_to_ns(m.header.stamp), 0, _canonical(m, "bubble_ros_msgs/msg/WandPair")) for m in probe.wands]
             + [(conv.stamp_to_ns(m.header.stamp), 1, _canonical(m, "bubble_ros_msgs/msg/FilmMesh"))
@@ -277,7 +282,7 @@ def test_simulator_node_runs_every_shipped_scene():
                     wand.pose.position.x, wand.pose.position.y = p[0], p[1] + 0.01 * k
                     wand.pose.position.z = p[2]
                     wand.tracked = True
-                node.on_wands(msg)
+                node.on_wands(msg, None)
             assert published, f"scene {scene}: no mesh"
             positions = conv.read_float32(published[-1].positions, 3)
             assert positions.size and np.all(np.isfinite(positions)), f"scene {scene}: non-finite film"

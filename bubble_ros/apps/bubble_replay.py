@@ -82,7 +82,8 @@ def _configs(params_dir: Path) -> tuple[StabilizerConfig, BodySelectorConfig]:
     """The stabilizer node's configs from its params file, so offline matches live."""
     values = read_ros_params(params_dir / "stabilizer.yaml", "stabilizer")
     bodies = values.pop("bodies", {})
-    for key in ("frame_id", "hold_after_s", "hold_rate_hz", "diagnostics_period_s"):
+    for key in ("frame_id", "hold_after_s", "hold_rate_hz", "diagnostics_period_s", "max_rate_hz", "input_timeout_s",
+                "no_visitor_s"):
         values.pop(key, None)
     return build_config(StabilizerConfig, values), build_config(BodySelectorConfig, bodies)
 
@@ -114,11 +115,14 @@ def replay(args: argparse.Namespace) -> int:
         shutil.rmtree(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     reader = BagReader(source, expected_types={args.topic: "bubble_ros_msgs/msg/Skeleton"})
-    skeletons = [m for m in reader if m.topic == args.topic]
+    skeletons = [m for m in reader if m.topic == args.topic]  # BagError if a torn bag gives nothing
+    torn = f" ({reader.truncation()})" if reader.truncated else ""
     if not skeletons:
-        print(f"error: no {args.topic} messages in {source} (topics: {', '.join(reader.topics())})",
+        print(f"error: no {args.topic} messages in {source}{torn} (topics: {', '.join(reader.topics())})",
               file=sys.stderr)
         return 2
+    if torn:
+        print(f"warning: {source} is {reader.truncation()}; replaying what was recovered", file=sys.stderr)
     stabilizer, bodies = _configs(Path(args.params_dir))
     pipeline = ReplayPipeline(args.scene, stabilizer, bodies)
     logger = None

@@ -2,7 +2,9 @@
 
 The first wand message fixes the time origin; each later one steps every whole frame that fits before
 its stamp, holding that message's Control (zero-order hold). So the same stamped input gives the same
-frames, live or from a bag. Shared by the simulator node and bubble_replay.
+frames, live or from a bag. Stamps pass a bounded window (core/timeline.py): too far ahead of the node
+clock is rejected, a long jump back re-anchors the clock and the film goes on. Shared by the simulator
+node and bubble_replay.
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from dataclasses import dataclass, field
 
 from bubble_ros.core.model import Control
 from bubble_ros.core.simulation import FilmSnapshot, Simulation
+from bubble_ros.core.timeline import StampVerdict, StampWindow, StampWindowParams
 
 NS_PER_S = 1_000_000_000
 
@@ -22,6 +25,9 @@ class DriverCounters:
     frames: int = 0
     rejected_backwards: int = 0
     skipped_frames: int = 0
+    rejected_future: int = 0   # further ahead of the node clock than the window's margin
+    resyncs: int = 0           # jumps back past the reset gap: the clock re-anchored, the film went on
+    duplicates: int = 0        # the stamp of the previous message again (no frame due)
 
 
 @dataclass
@@ -38,14 +44,15 @@ class FrameResult:
 class SimulationDriver:
     """Turns stamped Controls into whole simulation frames of `frame_dt` seconds."""
 
-    def __init__(self, simulation: Simulation, max_catchup_frames: int = 25) -> None:
+    def __init__(self, simulation: Simulation, max_catchup_frames: int = 25,
+                 stamps: StampWindowParams | None = None) -> None:
         self.simulation = simulation
         self.frame_ns = int(round(simulation.scene.frame_dt * NS_PER_S))
         self.max_catchup_frames = max_catchup_frames
         self.counters = DriverCounters()
+        self.window = StampWindow(stamps)
         self._origin_ns: int | None = None
         self._frames_done = 0
-        self._last_stamp_ns: int | None = None
         self._sent_generation: int | None = None
 
     @property
@@ -53,13 +60,27 @@ class SimulationDriver:
         """Stamp of the state the simulation is at (origin + frames * frame_dt)."""
         return (self._origin_ns or 0) + self._frames_done * self.frame_ns
 
-    def on_control(self, stamp_ns: int, control: Control) -> FrameResult | None:
-        """Step the frames due by `stamp_ns`; None when no frame was due (or the stamp went backwards)."""
+    def on_control(self, stamp_ns: int, control: Control, now_ns: int | None = None) -> FrameResult | None:
+        """Step the frames due by `stamp_ns`; None when no frame was due or the stamp was rejected.
+
+        `now_ns` is the node clock (None offline: only the stamp order counts). On a resync the clock
+        re-anchors one frame before `stamp_ns` and steps that frame, so the film goes on at once.
+        """
         self.counters.messages += 1
-        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns:
+        stamp_ns = int(stamp_ns)
+        verdict = self.window.check(stamp_ns, now_ns)
+        if verdict is StampVerdict.DUPLICATE:
+            self.counters.duplicates += 1
+            return None
+        if verdict is StampVerdict.BACKWARDS:
             self.counters.rejected_backwards += 1
             return None
-        self._last_stamp_ns = stamp_ns
+        if verdict is StampVerdict.FUTURE:
+            self.counters.rejected_future += 1
+            return None
+        if verdict is StampVerdict.RESYNC:
+            self.counters.resyncs += 1
+            self._origin_ns, self._frames_done = stamp_ns - self.frame_ns, 0
         if self._origin_ns is None:
             self._origin_ns = stamp_ns
             return None

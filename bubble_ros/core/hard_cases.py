@@ -501,14 +501,15 @@ def with_surface(scene: Scene, model: SurfaceModel) -> Scene:
 
 
 def prepare_scene(name: str | Scene, case: HardCase | None = None, *, particles: int | None = None) -> Scene:
-    """Scene for a case: particle override; BLOW_AND_CLOSE_LOOP gets a refill height its dips reach (the
-    shipped scenes have none, so 0.25 solution per bubble would dry the tool after four bubbles)."""
+    """Scene for a case: particle override; BLOW_AND_CLOSE_LOOP gets a refill height its short dips reach
+    at once (the shipped 0.6 m held 0.5 s is below them, so 0.25 solution per bubble would dry the tool)."""
     scene = load_scene(name) if isinstance(name, str) else name
     tool = scene.tool
     if particles is not None:
         tool = dataclasses.replace(tool, particles=int(particles))
-    if case is HardCase.BLOW_AND_CLOSE_LOOP and tool.refill_z is None:
-        tool = dataclasses.replace(tool, refill_z=min(tool.left0[2], tool.right0[2]) - 0.25)
+    dip_z = min(tool.left0[2], tool.right0[2]) - 0.25
+    if case is HardCase.BLOW_AND_CLOSE_LOOP and (tool.refill_z is None or tool.refill_z < dip_z):
+        tool = dataclasses.replace(tool, refill_z=dip_z, refill_hold_s=0.0)
     return dataclasses.replace(scene, tool=tool)
 
 

@@ -15,6 +15,7 @@ import time as _time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import QhullError
 
 from bubble_ros.core.effects.base import Effect, build_effect
 from bubble_ros.core.errors import FilmError
@@ -65,13 +66,13 @@ class Simulation:
         self.tool = scene.tool
         self._integrate = _load_integrate()
         self.wire: Rope | Ring = make_wire(scene.tool)
-        self.solution = SolutionControl(1.0, scene.tool.solution_per_bubble, scene.tool.min_solution,
-                                        scene.tool.refill_z)
+        self.solution = SolutionControl.for_tool(scene.tool)
         self.model, self.state = empty_model_state()
         self.timings: dict[str, float] = {}
         self.counters: dict[str, int] = {"bubbles": 0, "films": 0, "compactions": 0, "spawn_failures": 0,
                                          "bubbles_removed": 0, "substeps_clamped": 0, "bursts": 0,
-                                         "guard_frames_redone": 0, "guard_films_burst": 0}
+                                         "guard_frames_redone": 0, "guard_films_burst": 0,
+                                         "solution_refills": 0, "solution_dry_frames": 0}
         self.guard = scene.guard
         self.last_check = FrameCheck(0.0, 0.0, True)
         self._wand_speeds = WandSpeedHistory(self.guard.window_s, scene.frame_dt)
@@ -118,7 +119,8 @@ class Simulation:
             self._seat(ctl)
         self.wire.update(ctl, dt)
         ctl = self._as_moved(ctl)
-        self.solution.maybe_refill(ctl)
+        if self.solution.update(ctl, dt) is not None:
+            self.counters["solution_refills"] += 1
         t1 = _time.perf_counter()
         timings["wire"] = t1 - t0
         self._topology()
@@ -376,8 +378,11 @@ class Simulation:
             self._set(model, state, index)
             if had_film and not self._film_on_tool():          # the film on the tool burst
                 self._last_film_end = self.state.time
-        if not self._film_on_tool() and self._can_spawn():
-            self._spawn_film()
+        if not self._film_on_tool():
+            if not self.solution.can_make_film():
+                self.counters["solution_dry_frames"] += 1     # the tool is dry: no film until a refill
+            elif self._can_spawn():
+                self._spawn_film()
 
     def _film_on_tool(self) -> bool:
         """Whether a film (attached, or still bursting) holds the wire: its wire particles have triangles."""
@@ -408,7 +413,7 @@ class Simulation:
     def _spawn_film(self) -> None:
         try:
             f = film_arrays(self.wire.points, self.tool, self.solution.level)
-        except FilmError:
+        except (FilmError, ValueError, QhullError):   # a loop too flat or degenerate to mesh: retried next frame
             self.counters["spawn_failures"] += 1
             return
         model, state = append_film(self.model, self.state, self._next_generation(), f.x, f.triangles,

@@ -72,7 +72,11 @@ class ToolParams:
     respawn_delay: float = ranged(0.3, 0.0, 100.0)        # seconds from pinch-off or burst to the next film
     solution_per_bubble: float = ranged(0.25, 0.0, 1.0)   # solution level used by each bubble
     min_solution: float = ranged(0.2, 0.0, 1.0)           # no new film below this level (tool is dry)
-    refill_z: float | None = None                         # both tips below this height refill the solution, m
+    # refills (docs/film.md, Soap for the whole day): a dip, the visitor leaving, a trickle; null/0 turns one off
+    refill_z: float | None = ranged(None, -100.0, 100.0)  # the tool's wands tracked below this height refill, m
+    refill_hold_s: float = ranged(0.0, 0.0, 60.0)         # ... once held there this long, s
+    refill_after_absent_s: float | None = ranged(None, 0.0, 86400.0)  # both wands untracked this long refill, s
+    refill_rate: float = ranged(0.0, 0.0, 1.0)            # solution level per second trickled back in (0 = none)
     max_bubbles: int = ranged(4, 0, 64)                   # oldest free bubble is dropped beyond this
     floor_z: float = ranged(0.0, -100.0, 100.0)           # a bubble touching this height is removed, m
     air_mass: bool = False                                # add the entrained air to each particle's inertia (core/inertia.py)
@@ -230,8 +234,9 @@ def _follow_pair(a: np.ndarray, b: np.ndarray, ta: np.ndarray, tb: np.ndarray, s
 
     The targets are clamped to the span about their midpoint; each tip moves at most `step`. When one tip
     lags (a tracking jump) the two moves could end farther apart than the span: alternating projections on
-    the span and on the two step balls fix that, and a final common back-off along the straight path from
-    (a, b) -- which is within the span, so the whole path is -- guarantees both bounds.
+    the span and on the two step balls fix that. If they do not converge, the better (by _pair_gap) of a
+    common back-off along the straight path from (a, b) -- within the span, so the whole path is -- and
+    _split_move, which always gains on the targets (a back-off from tips at the span can be 0: stuck).
     """
     ta, tb = _clamp_span(ta, tb, span)
     a1, b1 = _toward(a, ta, step), _toward(b, tb, step)
@@ -246,7 +251,23 @@ def _follow_pair(a: np.ndarray, b: np.ndarray, ta: np.ndarray, tb: np.ndarray, s
     pp, pq, qq = float(p @ p), float(p @ q), float(q @ q)
     disc = pq * pq - qq * (pp - span * span)
     mu = 0.0 if (qq <= 0.0 or pp >= span * span) else min(1.0, max(0.0, (-pq + np.sqrt(max(disc, 0.0))) / qq))
-    return a + mu * (a1 - a), b + mu * (b1 - b)
+    backed = (a + mu * (a1 - a), b + mu * (b1 - b))
+    split = _split_move(a, b, ta, tb, step)
+    return backed if _pair_gap(*backed, ta, tb) <= _pair_gap(*split, ta, tb) else split
+
+
+def _split_move(a: np.ndarray, b: np.ndarray, ta: np.ndarray, tb: np.ndarray,
+                step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Tips whose midpoint moves at most step/2 and difference at most step towards the targets': each tip
+    moves at most step, and the difference stays between two differences within the span."""
+    m, d = 0.5 * (a + b), b - a
+    m1, d1 = _toward(m, 0.5 * (ta + tb), 0.5 * step), _toward(d, tb - ta, step)
+    return m1 - 0.5 * d1, m1 + 0.5 * d1
+
+
+def _pair_gap(a: np.ndarray, b: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> float:
+    """|midpoint - target midpoint| + |difference - target difference| / 2 (each _split_move shrinks it)."""
+    return _norm3(0.5 * ((a + b) - (ta + tb))) + 0.5 * _norm3((b - a) - (tb - ta))
 
 
 # ----------------------------------------------------------------------------------------------- wires
@@ -853,14 +874,45 @@ def build_film_model(wire: np.ndarray, params: ToolParams, level: float = 1.0,
 
 # ---------------------------------------------------------------------------------- solution control
 
+class RefillCause(Enum):
+    """Why the solution was refilled."""
+
+    DIP = "dip"          # the tool's wands held below refill_z for refill_hold_s
+    ABSENT = "absent"    # both wands untracked for refill_after_absent_s (the visitor left)
+
+
+HOLD_SLACK_S = 1e-9      # frame sums of dt reach a hold time despite rounding
+
+
 @dataclass
 class SolutionControl:
-    """Remaining soap solution in [0,1] (paper sec. 7): each bubble uses some; below a minimum no new film."""
+    """Remaining soap solution in [0,1] (paper sec. 7): each bubble uses some; below a minimum no new film.
+
+    Refilled as a performer does it: the tool's wands (two-wand: both, ring: the right) tracked below
+    `refill_z` for `refill_hold_s` (a dip), both wands untracked for `refill_after_absent_s` (the visitor
+    left), and a trickle of `refill_rate` level per second. Plain fields, so a shallow copy checkpoints it.
+    """
 
     level: float = 1.0
     per_bubble: float = 0.25
     minimum: float = 0.2
     refill_z: float | None = None
+    refill_hold_s: float = 0.0
+    refill_after_absent_s: float | None = None
+    refill_rate: float = 0.0
+    two_wands: bool = True
+    dipped_s: float = 0.0        # how long the tool's wands have been held below refill_z
+    absent_s: float = 0.0        # how long both wands have been untracked
+    dip_done: bool = False       # this dip has refilled (one refill per dip)
+    absence_done: bool = False   # this absence has refilled
+    refills: int = 0
+
+    @classmethod
+    def for_tool(cls, params: ToolParams) -> "SolutionControl":
+        """A full solution with the tool's usage, minimum and refill settings."""
+        return cls(1.0, float(params.solution_per_bubble), float(params.min_solution), params.refill_z,
+                   float(params.refill_hold_s), params.refill_after_absent_s, float(params.refill_rate),
+                   params.kind is ToolKind.TWO_WAND)
 
     def use_for_bubble(self) -> None:
         self.level = max(0.0, self.level - self.per_bubble)
@@ -868,7 +920,39 @@ class SolutionControl:
     def can_make_film(self) -> bool:
         return self.level >= max(self.minimum, 1e-6)
 
-    def maybe_refill(self, control: Control) -> None:
-        """Dipping both wand tips below refill_z refills the solution."""
-        if self.refill_z is not None and control.left[2] < self.refill_z and control.right[2] < self.refill_z:
-            self.level = 1.0
+    def update(self, control: Control, dt: float) -> RefillCause | None:
+        """One frame of dt seconds with a checked control: trickle, then the dip and absence rules.
+
+        Returns the cause when the level was refilled to 1 from below (counted in `refills`), else None.
+        """
+        if self.refill_rate > 0.0:
+            self.level = min(1.0, self.level + self.refill_rate * dt)
+        cause = None
+        if self._dipped(control):
+            self.dipped_s += dt
+            if not self.dip_done and self.dipped_s >= self.refill_hold_s - HOLD_SLACK_S:
+                self.dip_done = True
+                cause = RefillCause.DIP
+        else:
+            self.dipped_s, self.dip_done = 0.0, False
+        if not (control.left_tracked or control.right_tracked):
+            self.absent_s += dt
+            if (self.refill_after_absent_s is not None and not self.absence_done
+                    and self.absent_s >= self.refill_after_absent_s - HOLD_SLACK_S):
+                self.absence_done = True
+                cause = RefillCause.ABSENT if cause is None else cause
+        else:
+            self.absent_s, self.absence_done = 0.0, False
+        if cause is None or self.level >= 1.0:
+            return None
+        self.level = 1.0
+        self.refills += 1
+        return cause
+
+    def _dipped(self, control: Control) -> bool:
+        """The tool's wands are all tracked and below refill_z."""
+        if self.refill_z is None:
+            return False
+        wands = ((control.left, control.left_tracked), (control.right, control.right_tracked)) if self.two_wands \
+            else ((control.right, control.right_tracked),)
+        return all(tracked and float(p[2]) < self.refill_z for p, tracked in wands)

@@ -61,9 +61,15 @@ class BodySelector:
         return float(math.hypot(p[0] - self._spot[0], p[2] - self._spot[2]))
 
     def expire(self, stamp_ns: int) -> None:
-        """Forget bodies unseen for timeout_s; a forgotten driver frees the wands for the next body."""
-        for body in [b for b, (seen, _) in self._seen.items() if stamp_ns - seen > self._timeout_ns]:
+        """Forget bodies unseen for timeout_s; a forgotten driver frees the wands for the next body.
+
+        Seen further than timeout_s in the future counts too: after a stamp jump (a far-future frame, a
+        restarted source) the old entries belong to another timeline and would otherwise never expire.
+        """
+        for body in [b for b, (seen, _) in self._seen.items() if abs(stamp_ns - seen) > self._timeout_ns]:
             del self._seen[body]
+            if body == self._challenger_id:
+                self._challenger_id = None
             if body == self.driver_id:
                 self.counters["timeout"] += 1
                 self.driver_id = self._challenger_id = None

@@ -47,7 +47,9 @@ class MarkerBridge:
                 self.counters["bad_joint_index"] += 1
                 continue
             p = np.array([flip * x, flip * y, z], dtype=np.float64)
-            if not np.all(np.isfinite(p)):
+            with np.errstate(over="ignore"):  # finite as the float32 of a Skeleton (1e300 is not)
+                finite = bool(np.all(np.isfinite(p.astype(np.float32))))
+            if not finite:
                 self.counters["nonfinite"] += 1
                 continue
             if body not in bodies:

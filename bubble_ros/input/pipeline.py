@@ -13,12 +13,13 @@ class HandInput:
         self.selector = BodySelector(selector)
         self.stabilizer = WandStabilizer(stabilizer)
 
-    def step(self, frames: list[SkeletonFrame], stamp_ns: int) -> WandEstimate | None:
-        """Wands at stamp_ns; held (tracked=False) when the driver is missing; None before anyone was seen."""
+    def step(self, frames: list[SkeletonFrame], stamp_ns: int, now_ns: int | None = None) -> WandEstimate | None:
+        """Wands at stamp_ns; held (tracked=False) when the driver is missing; None before anyone was seen or
+        for a stamp the window rejects (`now_ns`: the node clock, None offline)."""
         driver = self.selector.update(frames, stamp_ns)
         if driver is None:
-            return self.stabilizer.hold(stamp_ns)
-        return self.stabilizer.update(driver)
+            return self.stabilizer.hold(stamp_ns, now_ns)
+        return self.stabilizer.update(driver, now_ns)
 
     @property
     def counters(self) -> dict[str, int]:

@@ -7,6 +7,7 @@ from enum import Enum
 
 import numpy as np
 
+from bubble_ros.core.timeline import StampVerdict, StampWindow, StampWindowParams
 from bubble_ros.input.errors import InputError
 from bubble_ros.input.filters import (BSplineFoawParams, FilterMethod, ForearmCheck, GateParams, GateVerdict,
                                       HoltParams, InnovationGate, OneEuroParams, PointFilter, make_filter)
@@ -18,9 +19,12 @@ __all__ = ["FilterMethod", "RotationInput", "StabilizerConfig", "WandEstimate", 
 MAX_CLAMP_DT_S = 0.1   # longest interval the speed/acceleration clamps allow for (see _update_hand)
 
 # Keys of WandStabilizer.counters (all present from the start, so diagnostics have a fixed layout).
-COUNTER_REASONS = ("nonfinite", "out_of_volume", "stamp_backwards", "stamp_duplicate", "gap_reset",
+COUNTER_REASONS = ("nonfinite", "out_of_volume", "stamp_backwards", "stamp_duplicate", "stamp_future",
+                   "stamp_resync", "gap_reset",
                    "not_tracked", "inferred", "missing_joint", "body_switch", "speed_clamped", "accel_clamped",
                    "forearm_inconsistent", "gate_fused", "gate_rejected", "gate_reacquired")
+_STAMP_COUNTERS = {StampVerdict.DUPLICATE: "stamp_duplicate", StampVerdict.BACKWARDS: "stamp_backwards",
+                   StampVerdict.FUTURE: "stamp_future", StampVerdict.RESYNC: "stamp_resync"}
 _GATE_COUNTERS = {GateVerdict.FUSED: "gate_fused", GateVerdict.REJECTED: "gate_rejected",
                   GateVerdict.REACQUIRED: "gate_reacquired"}
 
@@ -82,6 +86,10 @@ class StabilizerConfig:
     max_speed_mps: float = 8.0
     max_accel_mps2: float = 150.0
     max_gap_s: float = 0.5
+    # Stamp window (core/timeline.py): further ahead of the node clock is rejected; a longer jump back
+    # re-synchronises (filters reset) instead of being rejected forever.
+    future_margin_s: float = 2.0
+    reset_gap_s: float = 0.5
     inferred_weight: float = 0.3
     # One Euro behind the outlier gate is the default: it dominates the paper's B-spline+FOAW on the
     # jitter-lag plane (docs/input.md, bench_input). The tuned beta differs from the published (1 Hz, 0).
@@ -114,6 +122,8 @@ class StabilizerConfig:
         _in_range("max_speed_mps", self.max_speed_mps, 0.0, 100.0, lo_open=True)
         _in_range("max_accel_mps2", self.max_accel_mps2, 0.0, 1e5, lo_open=True)
         _in_range("max_gap_s", self.max_gap_s, 0.001, 3600.0)
+        _in_range("future_margin_s", self.future_margin_s, 0.001, 86400.0)
+        _in_range("reset_gap_s", self.reset_gap_s, 0.001, 3600.0)
         _in_range("inferred_weight", self.inferred_weight, 0.0, 1.0, lo_open=True)
         if not isinstance(self.method, FilterMethod):
             raise InputError(f"method must be a FilterMethod ({', '.join(m.name for m in FilterMethod)}), "
@@ -132,6 +142,10 @@ class StabilizerConfig:
         if self.camera_rotation is RotationInput.QUATERNION:
             return rotation_from_quaternion(*self.camera_quaternion_xyzw)
         return rotation_from_rpy(*self.camera_rpy_rad)
+
+    def stamp_window(self) -> StampWindowParams:
+        """Parameters of the stamp window."""
+        return StampWindowParams(future_margin_s=self.future_margin_s, reset_gap_s=self.reset_gap_s)
 
     def filter_params(self) -> BSplineFoawParams | OneEuroParams | HoltParams | None:
         """Parameters of the selected method."""
@@ -197,29 +211,42 @@ class WandStabilizer:
         self._left = _Hand(self.config, np.asarray(self.config.rest_left_m, dtype=np.float64))
         self._right = _Hand(self.config, np.asarray(self.config.rest_right_m, dtype=np.float64))
         self._t0_ns: int | None = None
-        self._last_stamp_ns: int | None = None
+        self._window = StampWindow(self.config.stamp_window())
         self._body_id: int | None = None
 
     def camera_to_world(self, p_camera: np.ndarray) -> np.ndarray:
         """World position of a camera-frame point."""
         return self.config.scale * (self._rotation @ np.asarray(p_camera, dtype=np.float64)) + self._translation
 
-    def _accept_stamp(self, stamp_ns: int) -> bool:
-        if self._last_stamp_ns is not None:
-            if stamp_ns == self._last_stamp_ns:
-                self.counters["stamp_duplicate"] += 1
-                return False
-            if stamp_ns < self._last_stamp_ns:
-                self.counters["stamp_backwards"] += 1
-                return False
+    @property
+    def last_stamp_ns(self) -> int | None:
+        """The last accepted stamp (None before the first)."""
+        return self._window.last_ns
+
+    def _accept_stamp(self, stamp_ns: int, now_ns: int | None) -> bool:
+        """Stamp window check; a resync (new timeline) resets both hands and the time origin."""
+        verdict = self._window.check(stamp_ns, now_ns)
+        if verdict in _STAMP_COUNTERS:
+            self.counters[_STAMP_COUNTERS[verdict]] += 1
+        if not verdict.accepted:
+            return False
+        if verdict is StampVerdict.RESYNC:
+            for hand in (self._left, self._right):
+                hand.reset()
+                if hand.last_update_s is not None:   # as after a gap: slew from the held pose, no jump
+                    hand.last_update_s = -MAX_CLAMP_DT_S
+            self._t0_ns = None
         if self._t0_ns is None:
             self._t0_ns = stamp_ns
-        self._last_stamp_ns = stamp_ns
         return True
 
-    def update(self, frame: SkeletonFrame) -> WandEstimate | None:
-        """One frame of the driving body → wands; None when the frame is rejected (stamp order)."""
-        if not self._accept_stamp(frame.stamp_ns):
+    def update(self, frame: SkeletonFrame, now_ns: int | None = None) -> WandEstimate | None:
+        """One frame of the driving body → wands; None when the frame is rejected (stamp window).
+
+        `now_ns` is the node clock (stamps further ahead than the window's margin are rejected);
+        None offline (replays), where only the stamp order counts.
+        """
+        if not self._accept_stamp(frame.stamp_ns, now_ns):
             return None
         if self._body_id is not None and frame.body_id != self._body_id:
             self.counters["body_switch"] += 1
@@ -232,9 +259,9 @@ class WandStabilizer:
         right = self._update_hand(self._right, frame, c.right_joint, c.right_elbow_joint, t_s)
         return WandEstimate(frame.stamp_ns, frame.body_id, left, right)
 
-    def hold(self, stamp_ns: int) -> WandEstimate | None:
+    def hold(self, stamp_ns: int, now_ns: int | None = None) -> WandEstimate | None:
         """No body this frame: both wands hold (tracked=False); None before any body or for a bad stamp."""
-        if self._body_id is None or not self._accept_stamp(int(stamp_ns)):
+        if self._body_id is None or not self._accept_stamp(int(stamp_ns), now_ns):
             return None
         return WandEstimate(int(stamp_ns), self._body_id, self._left.held(), self._right.held())
 

@@ -31,6 +31,21 @@ class Gesture(Enum):
     BLOW_AND_CLOSE = "blow_and_close"              # demo: sweep the open loop to inflate, close it, reopen (x3)
 
 
+RANDOM_GESTURE = "random"   # skeleton_publisher gesture:=random: a new seeded gesture every loop (a day of visitors)
+
+
+def gesture_for_loop(name: str, seed: int, loop: int) -> Gesture:
+    """Gesture `name`, or for "random" the seeded pick of the loop-th script (same seed, same day)."""
+    if name != RANDOM_GESTURE:
+        try:
+            return Gesture(name)
+        except ValueError:
+            raise InputError(f"gesture {name!r} unknown; use {RANDOM_GESTURE} or one of "
+                             f"{', '.join(g.value for g in Gesture)}") from None
+    gestures = list(Gesture)
+    return gestures[int(np.random.default_rng([int(seed), int(loop)]).integers(len(gestures)))]
+
+
 Offset = Callable[[float], np.ndarray]
 
 BLOW_CYCLES = 3

@@ -1,9 +1,10 @@
 """rosbag2 MCAP bags without rclpy: typestore from msg/*.msg, a crash-safe writer, a recovering reader.
 
-The writer closes an MCAP chunk and flushes the file at least every `flush_period_s` (default 0.5 s),
-so a recorder killed with SIGKILL loses at most that much; metadata.yaml is written at close only.
-The reader scans the MCAP records in file order, so it opens bags with no metadata.yaml and no
-footer; `reindex` turns such a bag back into a complete one that ros2 bag / rosbags can open.
+The writer commits an MCAP chunk and rewrites metadata.yaml at least every `flush_period_s` (default
+0.5 s); its files are valid MCAP at every moment (io/mcap_live.py), so plain rosbags and mcap readers
+open a bag being written or left by a SIGKILLed recorder, losing at most that much. The reader scans the
+MCAP records in file order, so it also opens bags with no metadata.yaml and torn files (from other
+writers or cut copies), and says how much it could not read; `reindex` rewrites such a bag complete.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from bubble_ros.io.errors import BagError
+from bubble_ros.io.mcap_live import LiveMcap
 
 MSG_PACKAGE = "bubble_ros_msgs"
 MSG_DIR_ENV = "BUBBLE_ROS_MSG_DIR"
@@ -137,48 +139,104 @@ def bubble_msgtypes(store: Typestore | None = None) -> list[str]:
 
 @dataclass
 class _Topic:
-    channel_id: int
     msgtype: str
+    channel_id: int = 0  # in the current file
     count: int = 0
+
+
+@dataclass
+class _File:
+    """One MCAP file of the bag and what it holds."""
+
+    path: Path
+    count: int = 0
+    start_ns: int | None = None
+    end_ns: int = 0
+    last_log_ns: int | None = None
+
+
+@dataclass(frozen=True)
+class Split:
+    """When to start the bag's next file (rosbag2 max_bag_size / max_bag_duration; 0 = never)."""
+
+    max_bytes: int = 0
+    max_duration_ns: int = 0
 
 
 class BagWriter:
     """rosbag2 MCAP bag directory writer taking raw CDR bytes or rosbags message objects; crash-safe.
 
-    A background thread flushes (closes the chunk, writes it out) every flush_period_s, and so does
-    write() when the period has passed, so the file on disk is never older than flush_period_s.
+    Every flush (at least every flush_period_s, from a background thread and from write()) commits the
+    messages so far to the file (see io/mcap_live.py: the file is a valid MCAP at every moment) and
+    then replaces metadata.yaml (tmp + rename), so plain rosbags and mcap readers open the bag while it
+    is written and after a SIGKILL, losing at most flush_period_s. The folder appears only once it holds
+    its first file and metadata.yaml. `split` starts `<name>_1.mcap`, `<name>_2.mcap`, ... by size or
+    log-time duration; `ordered_log_time` keeps log times non-decreasing within a file (unindexed
+    files are read in file order): a step back of up to a second is clamped, a longer one starts a new file.
     """
 
     def __init__(self, path: str | Path, typestore: Typestore | None = None, flush_period_s: float = 0.5,
-                 compression: Compression = Compression.NONE, fsync: bool = False, background_flush: bool = True):
+                 compression: Compression = Compression.NONE, fsync: bool = False, background_flush: bool = True,
+                 split: Split = Split(), ordered_log_time: bool = False):
         if not 0.0 < flush_period_s <= 1.0:
             raise BagError(f"flush_period_s must be in (0, 1] to lose at most a second, got {flush_period_s}")
+        if split.max_bytes < 0 or split.max_duration_ns < 0:
+            raise BagError(f"split limits must be >= 0, got {split}")
         self.path = Path(path)
-        if self.path.exists():
+        if self.path.exists() or self.path.is_symlink():
             raise BagError(f"bag {self.path} already exists")
         self.typestore = typestore or default_typestore()
         self.flush_period_s = flush_period_s
         self.fsync = fsync
+        self.split = split
+        self.ordered_log_time = ordered_log_time
         self.flush_count = 0
-        self.path.mkdir(parents=True)
-        self.file_path = self.path / f"{self.path.name}_0.mcap"
-        self._stream = self.file_path.open("xb")
-        codec = {Compression.NONE: CompressionType.NONE, Compression.LZ4: CompressionType.LZ4,
-                 Compression.ZSTD: CompressionType.ZSTD}[compression]
-        self._mcap = Writer(self._stream, compression=codec, chunk_size=1 << 20)
-        self._mcap.start(profile="ros2", library="bubble_ros")
-        self._stream.flush()  # a recorder killed before its first flush still leaves a valid, empty bag
+        self.write_errors = 0
+        self.lost_messages = 0  # dropped after repeated write errors
+        self.clamped_stamps = 0  # log times held at the previous one (clock stepped back < 1 s)
+        self.last_error = ""
+        self._codec = {Compression.NONE: CompressionType.NONE, Compression.LZ4: CompressionType.LZ4,
+                       Compression.ZSTD: CompressionType.ZSTD}[compression]
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
-        self._start_ns: int | None = None
-        self._end_ns = 0
+        self._hashes: dict[str, str] = {}
+        self.files: list[_File] = []
+        self._live: LiveMcap | None = None
+        self._mcap: Writer | None = None
+        self._pending: Counter[str] = Counter()  # messages per topic written but not committed
+        self._since_flush_bytes = 0
+        self._meta_written: tuple | None = None
         self._lock = threading.Lock()
         self._closed = False
+        partial = self.path.with_name(f".{self.path.name}.partial")
+        shutil.rmtree(partial, ignore_errors=True)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        partial.mkdir()
+        try:
+            self._open_file(partial / self._file_name(0))
+            self._write_metadata(partial)
+            os.rename(partial, self.path)
+        except OSError as err:
+            shutil.rmtree(partial, ignore_errors=True)
+            raise BagError(f"cannot create bag {self.path}: {err}") from err
+        self.files[0].path = self.path / self.files[0].path.name
+        self._live.path = self.files[0].path
         self._last_flush = time.monotonic()
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, daemon=True) if background_flush else None
         if self._flusher:
             self._flusher.start()
+
+    @property
+    def file_path(self) -> Path:
+        """The MCAP file being written now."""
+        return self.files[-1].path
+
+    @property
+    def file_bytes(self) -> int:
+        """Bytes of the current file (committed records and what waits for the next flush)."""
+        live = self._live
+        return live.committed_bytes + self._since_flush_bytes if live is not None else 0
 
     def add_topic(self, topic: str, msgtype: str, offered_qos_profiles: str = "") -> None:
         """Declare a topic with its type (which must be in the typestore); its definition is embedded."""
@@ -190,12 +248,9 @@ class BagWriter:
                 return
             if msgtype not in self.typestore.types:
                 raise BagError(f"message type {msgtype} is not in the typestore")
-            if msgtype not in self._schemas:
-                msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
-                self._schemas[msgtype] = self._mcap.register_schema(msgtype, "ros2msg", msgdef.encode())
-            channel = self._mcap.register_channel(topic, "cdr", self._schemas[msgtype],
-                                                  {"offered_qos_profiles": offered_qos_profiles})
-            self._topics[topic] = _Topic(channel, msgtype)
+            self._topics[topic] = _Topic(msgtype)
+            if self._mcap is not None:
+                self._register(topic)
 
     def write(self, topic: str, stamp_ns: int, message: RawData | object) -> None:
         """Append one message: CDR bytes (raw subscription) or a rosbags message object (serialised here)."""
@@ -217,12 +272,25 @@ class BagWriter:
         stamp = int(stamp_ns)
         with self._lock:
             self._check_open()
-            self._mcap.add_message(entry.channel_id, log_time=stamp, data=data, publish_time=stamp)
+            try:
+                log_time = self._prepare_file(stamp)
+                self._mcap.add_message(entry.channel_id, log_time=log_time, data=data, publish_time=stamp)
+            except OSError as err:
+                self._write_failed(err)
+                raise BagError(f"bag {self.path}: cannot write {topic}: {err}") from err
             entry.count += 1
-            self._start_ns = stamp if self._start_ns is None else min(self._start_ns, stamp)
-            self._end_ns = max(self._end_ns, stamp)
+            self._pending[topic] += 1
+            self._since_flush_bytes += len(data) + 31  # record overhead: opcode, length, channel, times
+            current = self.files[-1]
+            current.count += 1
+            current.start_ns = log_time if current.start_ns is None else min(current.start_ns, log_time)
+            current.end_ns = max(current.end_ns, log_time)
+            current.last_log_ns = log_time
             if time.monotonic() - self._last_flush >= self.flush_period_s:
-                self._flush_locked()
+                try:
+                    self._flush_locked()
+                except BagError:
+                    pass  # the message is kept (pending); the error is counted and the next flush retries
 
     @property
     def message_count(self) -> int:
@@ -230,13 +298,13 @@ class BagWriter:
         return sum(t.count for t in self._topics.values())
 
     def flush(self) -> None:
-        """Write every message so far to the file (closes the current chunk)."""
+        """Commit every message so far to the file and rewrite metadata.yaml."""
         with self._lock:
             self._check_open()
             self._flush_locked()
 
     def close(self) -> None:
-        """Finish the MCAP (summary, footer) and write metadata.yaml."""
+        """Finish the current MCAP (summary, footer) and write the final metadata.yaml."""
         with self._lock:
             if self._closed:
                 return
@@ -244,10 +312,13 @@ class BagWriter:
         self._stop.set()
         if self._flusher:
             self._flusher.join()
-        self._mcap.finish()
-        self._stream.close()
-        write_metadata(self.path, [self.file_path], {t: (e.msgtype, e.count) for t, e in self._topics.items()},
-                       self._start_ns or 0, self._end_ns, self.typestore)
+        with self._lock:
+            try:
+                self._finish_file()
+                self._write_metadata(self.path, closed=True)
+            except OSError as err:
+                self._write_failed(err)
+                raise BagError(f"bag {self.path}: cannot finish: {err}") from err
 
     def __enter__(self) -> BagWriter:
         return self
@@ -259,44 +330,144 @@ class BagWriter:
         if self._closed:
             raise BagError(f"bag {self.path} is closed")
 
-    def _flush_locked(self) -> None:
-        self._mcap.flush()
-        if self.fsync:
-            os.fsync(self._stream.fileno())
+    def _file_name(self, index: int) -> str:
+        return f"{self.path.name}_{index}.mcap"
+
+    def _open_file(self, path: Path) -> None:
+        live = LiveMcap(path, fsync=self.fsync)
+        writer = Writer(live, compression=self._codec, chunk_size=1 << 20)
+        writer.start(profile="ros2", library="bubble_ros")
+        live.create()
+        self._live, self._mcap = live, writer
+        self._schemas.clear()
+        self.files.append(_File(path))
+        for topic in self._topics:
+            self._register(topic)
+
+    def _register(self, topic: str) -> None:
+        entry = self._topics[topic]
+        if entry.msgtype not in self._schemas:
+            msgdef, _ = self.typestore.generate_msgdef(entry.msgtype, ros_version=2)
+            self._schemas[entry.msgtype] = self._mcap.register_schema(entry.msgtype, "ros2msg", msgdef.encode())
+        entry.channel_id = self._mcap.register_channel(topic, "cdr", self._schemas[entry.msgtype],
+                                                       {"offered_qos_profiles": ""})
+
+    def _prepare_file(self, stamp: int) -> int:
+        """The log time for a message stamped `stamp`, after starting the next file if one is due."""
+        if self._mcap is None:  # the last file was given up after write errors
+            self._next_file()
+        current = self.files[-1]
+        last = current.last_log_ns
+        jumped_back = self.ordered_log_time and last is not None and stamp < last - 1_000_000_000
+        too_long = (self.split.max_duration_ns and current.start_ns is not None
+                    and stamp - current.start_ns >= self.split.max_duration_ns)
+        too_big = self.split.max_bytes and current.count and self.file_bytes >= self.split.max_bytes
+        if jumped_back or too_long or too_big:
+            self._next_file()
+            return stamp
+        if self.ordered_log_time and last is not None and stamp < last:
+            self.clamped_stamps += 1
+            return last
+        return stamp
+
+    def _next_file(self) -> None:
+        self._finish_file()
+        self._open_file(self.path / self._file_name(len(self.files)))
+        self._write_metadata(self.path)
+
+    def _finish_file(self) -> None:
+        if self._mcap is None:
+            return
+        self._mcap.finish()
+        self._live.finish()
+        self._pending.clear()
+        self._since_flush_bytes = 0
         self.flush_count += 1
+        self._mcap = None
+
+    def _flush_locked(self) -> None:
         self._last_flush = time.monotonic()
+        try:
+            if self._live is not None and self._mcap is not None:
+                self._mcap.flush()  # closes the chunk into the LiveMcap, which commits it
+                self._pending.clear()
+                self._since_flush_bytes = 0
+            self._write_metadata(self.path)
+        except OSError as err:
+            self._write_failed(err)
+            raise BagError(f"bag {self.path}: flush failed: {err}") from err
+        self.flush_count += 1
+
+    def _write_failed(self, err: OSError) -> None:
+        """Count a write error; past MAX_PENDING_BYTES the uncommitted data is given up (the file stays valid)."""
+        self.write_errors += 1
+        self.last_error = str(err)
+        live = self._live
+        if live is not None and live.pending_bytes + self._since_flush_bytes > MAX_PENDING_BYTES:
+            for topic, n in self._pending.items():  # metadata must not claim what never reached the file
+                self._topics[topic].count -= n
+                self.files[-1].count -= n
+                self.lost_messages += n
+            self._pending.clear()
+            self._since_flush_bytes = 0
+            live.drop_pending()
+            live.close()
+            self._mcap = None  # the next write starts a new file
+
+    def _write_metadata(self, bag: Path, closed: bool = False) -> None:
+        """metadata.yaml of what is committed (called only when nothing is pending); skipped if unchanged."""
+        topics = {t: (e.msgtype, e.count) for t, e in self._topics.items()}
+        state = (tuple(f.count for f in self.files), tuple(topics.items()), closed)
+        if state == self._meta_written:
+            return
+        write_metadata(bag, self.files, topics, self.typestore, closed=closed, hashes=self._hashes)
+        self._meta_written = state
 
     def _flush_loop(self) -> None:
         while not self._stop.wait(self.flush_period_s / 2.0):
             with self._lock:
                 if not self._closed and time.monotonic() - self._last_flush >= self.flush_period_s:
-                    self._flush_locked()
+                    try:
+                        self._flush_locked()
+                    except BagError:
+                        pass  # counted in write_errors; write() and the next period try again
 
 
-def write_metadata(bag: Path, files: list[Path], topics: Mapping[str, tuple[str, int]], start_ns: int,
-                   end_ns: int, typestore: Typestore) -> Path:
-    """Write a rosbag2 (Jazzy, version 8) metadata.yaml for MCAP files in bag; returns its path."""
+MAX_PENDING_BYTES = 64 << 20  # uncommitted data kept for a retry after write errors
+CLOSED_KEY = "bubble_ros.closed"  # custom_data: "false" while the writer runs, "true" once closed
+
+
+def write_metadata(bag: Path, entries: list[_File], topics: Mapping[str, tuple[str, int]], typestore: Typestore,
+                   closed: bool = True, hashes: dict[str, str] | None = None) -> Path:
+    """Write a rosbag2 (Jazzy, version 8) metadata.yaml for the bag's MCAP files atomically; returns its path."""
     count = sum(n for _, n in topics.values())
-    duration = max(0, end_ns - start_ns)
+    starts = [f.start_ns for f in entries if f.start_ns is not None and f.count]
+    start = min(starts) if starts else 0
+    end = max((f.end_ns for f in entries if f.count), default=start)
+    hashes = {} if hashes is None else hashes
+    for _, (msgtype, _) in topics.items():
+        if msgtype not in hashes:
+            hashes[msgtype] = _rihs01(typestore, msgtype)
     info = {
         "version": ROSBAG2_VERSION,
         "storage_identifier": "mcap",
-        "relative_file_paths": [f.name for f in files],
-        "duration": {"nanoseconds": duration},
-        "starting_time": {"nanoseconds_since_epoch": start_ns},
+        "relative_file_paths": [f.path.name for f in entries],
+        "duration": {"nanoseconds": max(0, end - start)},
+        "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": count,
         "topics_with_message_count": [
             {"topic_metadata": {"name": topic, "type": msgtype, "serialization_format": "cdr",
-                                "offered_qos_profiles": "",
-                                "type_description_hash": _rihs01(typestore, msgtype)},
+                                "offered_qos_profiles": "", "type_description_hash": hashes[msgtype]},
              "message_count": n}
             for topic, (msgtype, n) in topics.items()
         ],
         "compression_format": "",
         "compression_mode": "",
-        "files": [{"path": f.name, "starting_time": {"nanoseconds_since_epoch": start_ns},
-                   "duration": {"nanoseconds": duration}, "message_count": count} for f in files],
-        "custom_data": None,
+        "files": [{"path": f.path.name,
+                   "starting_time": {"nanoseconds_since_epoch": f.start_ns if f.count and f.start_ns else 0},
+                   "duration": {"nanoseconds": max(0, f.end_ns - (f.start_ns or 0)) if f.count else 0},
+                   "message_count": f.count} for f in entries],
+        "custom_data": {CLOSED_KEY: "true" if closed else "false"},
         "ros_distro": "jazzy",
     }
     target = bag / METADATA_FILE
@@ -332,27 +503,45 @@ class BagReader:
         self.strict = strict
         self.counters: Counter[str] = Counter()
         self.truncated_bytes = 0
+        self.yielded = 0  # messages the last iteration yielded
         self.files, self.metadata = self._locate()
 
     @property
     def recovered(self) -> bool:
-        """True when metadata.yaml was missing or a file ended without its footer."""
-        return self.metadata is None or self.counters[Skip.TRUNCATED_TAIL.value] > 0
+        """True when metadata.yaml was missing, says the writer never closed the bag, or a file was torn."""
+        if self.metadata is None or self.counters[Skip.TRUNCATED_TAIL.value] > 0:
+            return True
+        custom = self.metadata.get("custom_data") or {}
+        return isinstance(custom, dict) and custom.get(CLOSED_KEY) == "false"
+
+    @property
+    def truncated(self) -> bool:
+        """True when the last iteration met a file that ends inside a record (counted, see truncation())."""
+        return self.counters[Skip.TRUNCATED_TAIL.value] > 0
+
+    def truncation(self) -> str | None:
+        """'truncated: N messages recovered, M bytes unreadable' after an iteration met a torn file; else None."""
+        if not self.truncated:
+            return None
+        return f"truncated: {self.yielded} messages recovered, {self.truncated_bytes} bytes unreadable"
 
     def __iter__(self) -> Iterator[BagMessage]:
+        """Every readable message; BagError at the end if a torn bag gave none (never "empty, all fine")."""
         self.counters.clear()
         self.truncated_bytes = 0
+        self.yielded = 0
         last_stamp: dict[str, int] = {}
-        yielded = 0
         for file in self.files:
             for message in self._scan(file):
                 if message.stamp_ns < last_stamp.get(message.topic, message.stamp_ns):
                     self._skip(Skip.STAMP_BACKWARDS, f"{message.topic} at {message.stamp_ns} ns")
                     continue
                 last_stamp[message.topic] = message.stamp_ns
-                yielded += 1
+                self.yielded += 1
                 yield message
-        self._check_against_metadata(yielded)
+        self._check_against_metadata(self.yielded)
+        if self.truncated and self.yielded == 0:
+            raise BagError(f"{self.path}: {self.truncation()}")
 
     def messages(self) -> Iterator[BagMessage]:
         """Same as iterating the reader."""
@@ -428,7 +617,12 @@ class BagReader:
     def _scan(self, file: Path) -> Iterator[BagMessage]:
         size = file.stat().st_size
         with file.open("rb") as stream:
-            if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            head = stream.read(len(MCAP_MAGIC))
+            if head != MCAP_MAGIC:
+                if MCAP_MAGIC.startswith(head):  # empty or cut inside the magic: a torn file, not a foreign one
+                    self.truncated_bytes += size
+                    self._skip(Skip.TRUNCATED_TAIL, f"{file} holds only {size} bytes")
+                    return
                 raise BagError(f"{file} is not an MCAP file (bad magic)")
             stream.seek(0)
             reader = StreamReader(stream, validate_crcs=True, record_size_limit=size)
@@ -508,6 +702,8 @@ def reindex(path: str | Path, typestore: Typestore | None = None) -> Path:
     info["relative_file_paths"] = [new_file.name]
     for entry in info["files"]:
         entry["path"] = new_file.name
-    (bag / METADATA_FILE).write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+    partial = bag / f"{METADATA_FILE}.tmp"
+    partial.write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+    partial.replace(bag / METADATA_FILE)
     shutil.rmtree(staging)
     return bag

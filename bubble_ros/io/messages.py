@@ -6,6 +6,7 @@ numpy array would iterate in Python) and read back with `np.frombuffer` (zero-co
 from __future__ import annotations
 
 import array
+import math
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -20,9 +21,14 @@ from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, Wand
 NS_PER_S = 1_000_000_000
 
 
+STAMP_MIN_NS = -(2**31) * NS_PER_S                  # the range builtin_interfaces/Time (int32 sec) can hold
+STAMP_MAX_NS = (2**31 - 1) * NS_PER_S + NS_PER_S - 1
+
+
 def ns_to_stamp(stamp_ns: int) -> Time:
-    """Integer nanoseconds -> builtin_interfaces/Time."""
-    sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+    """Integer nanoseconds -> builtin_interfaces/Time, saturated to the int32-seconds range (rclpy would
+    otherwise wrap a far-future stamp into 1901 when it serialises)."""
+    sec, nanosec = divmod(min(max(int(stamp_ns), STAMP_MIN_NS), STAMP_MAX_NS), NS_PER_S)
     return Time(sec=sec, nanosec=nanosec)
 
 
@@ -77,8 +83,9 @@ def skeleton_to_msg(frame, frame_id: str) -> Skeleton:
     return msg
 
 
-def msg_to_skeleton(msg: Skeleton):
-    """Skeleton message -> SkeletonFrame; raises InputError when the arrays disagree in length."""
+def msg_to_skeleton(msg: Skeleton, require_finite: bool = False):
+    """Skeleton message -> SkeletonFrame; raises InputError when the arrays disagree in length, or with
+    `require_finite` (a viewer) when a joint position is NaN or inf (the stabilizer judges joints one by one)."""
     from bubble_ros.input.errors import InputError
     from bubble_ros.input.skeleton import SkeletonFrame
 
@@ -92,6 +99,8 @@ def msg_to_skeleton(msg: Skeleton):
             f"skeleton arrays disagree: {n} joint names, {positions.size} position values (want {3 * n}), "
             f"{confidence.size} confidences, {tracking.size} tracking states"
         )
+    if require_finite and not np.all(np.isfinite(positions)):
+        raise InputError(f"skeleton has {int(np.count_nonzero(~np.isfinite(positions)))} non-finite position value(s)")
     return SkeletonFrame(
         stamp_ns=stamp_to_ns(msg.header.stamp),
         body_id=int(msg.body_id),
@@ -135,13 +144,26 @@ def _xyz(p) -> np.ndarray:
     return np.array([p.x, p.y, p.z], dtype=np.float64)
 
 
+def _finite_xyz(p, what: str, dtype: type = np.float64) -> np.ndarray:
+    """(x, y, z) of a Point/Vector3 field; InputError naming the field when one is NaN or inf (as `dtype`:
+    float32 for a viewer, where 1e300 is inf)."""
+    from bubble_ros.input.errors import InputError
+
+    v = _xyz(p)
+    with np.errstate(over="ignore"):
+        if not np.all(np.isfinite(v.astype(dtype))):
+            raise InputError(f"{what} is not finite (as {np.dtype(dtype).name}): {v.tolist()}")
+    return v
+
+
 def msg_to_control(msg: WandPair) -> Control:
-    """WandPair message -> the simulator's per-frame Control."""
+    """WandPair message -> the simulator's per-frame Control; InputError for a non-finite pose or velocity
+    (finite but absurd values are the simulator's to judge)."""
     return Control(
-        left=_xyz(msg.left.pose.position),
-        right=_xyz(msg.right.pose.position),
-        left_velocity=_xyz(msg.left.velocity),
-        right_velocity=_xyz(msg.right.velocity),
+        left=_finite_xyz(msg.left.pose.position, "left wand position"),
+        right=_finite_xyz(msg.right.pose.position, "right wand position"),
+        left_velocity=_finite_xyz(msg.left.velocity, "left wand velocity"),
+        right_velocity=_finite_xyz(msg.right.velocity, "right wand velocity"),
         left_tracked=bool(msg.left.tracked),
         right_tracked=bool(msg.right.tracked),
     )
@@ -221,11 +243,14 @@ class WandView:
 
 
 def msg_to_wand_views(msg: WandPair) -> tuple[WandView, WandView]:
-    def view(w: Wand) -> WandView:
-        v = w.velocity
-        return WandView(_xyz(w.pose.position), np.array([v.x, v.y, v.z]), _xyz(w.raw_position),
-                        _xyz(w.smoothed_position), bool(w.tracked))
-    return view(msg.left), view(msg.right)
+    """Both wands of a WandPair for a viewer; InputError when any position or velocity is not a finite float32."""
+    def view(w: Wand, side: str) -> WandView:
+        f32 = np.float32
+        return WandView(_finite_xyz(w.pose.position, f"{side} wand position", f32),
+                        _finite_xyz(w.velocity, f"{side} wand velocity", f32),
+                        _finite_xyz(w.raw_position, f"{side} raw hand position", f32),
+                        _finite_xyz(w.smoothed_position, f"{side} smoothed hand position", f32), bool(w.tracked))
+    return view(msg.left, "left"), view(msg.right, "right")
 
 
 @dataclass(frozen=True)
@@ -248,22 +273,77 @@ class MeshView:
 
 
 _NO_DROPLETS = np.zeros((0, 3), np.float32)
+_NONE = (_NO_DROPLETS, _NO_DROPLETS, np.zeros(0, np.float32))
+
+
+def _rows(field: object, columns: int, what: str) -> np.ndarray:
+    """A float32[] field as (-1, columns); ValueError when its length is not a multiple of columns."""
+    data = read_float32(field)
+    if data.size % columns:
+        raise ValueError(f"{what} has {data.size} values, not a multiple of {columns}")
+    return data.reshape(-1, columns)
+
+
+def _finite(values: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{what}: {int(np.count_nonzero(~np.isfinite(values)))} non-finite value(s)")
+    return values
+
+
+def _sized(values: np.ndarray, count: int, what: str) -> np.ndarray:
+    if len(values) != count:
+        raise ValueError(f"{what} has {len(values)} entries, want {count}")
+    return values
+
+
+def msg_to_droplets(droplets: Droplets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions (D,3), velocities (D,3), radii (D,) of a Droplets message; ValueError if they disagree in
+    length, are not finite or a radius is negative."""
+    positions = _finite(_rows(droplets.positions, 3, "droplet positions"), "droplet positions")
+    n = len(positions)
+    velocities = _finite(_sized(_rows(droplets.velocities, 3, "droplet velocities"), n, "droplet velocities"),
+                         "droplet velocities")
+    radii = _finite(_sized(read_float32(droplets.radii), n, "droplet radii"), "droplet radii")
+    if np.any(radii < 0.0):
+        raise ValueError("droplet radii must be >= 0")
+    return positions, velocities, radii
 
 
 def mesh_msgs_to_view(mesh: FilmMesh, topology: FilmTopology, droplets: Droplets | None = None) -> MeshView:
-    """Join a mesh with its topology; raises ValueError if the generations or sizes disagree."""
+    """Join a mesh with its topology (and droplets), checked: ValueError naming the first field whose
+    generation, length, index range or finiteness is wrong, so a viewer never indexes out of range or
+    draws NaN."""
     if mesh.topology_generation != topology.topology_generation:
         raise ValueError(f"mesh generation {mesh.topology_generation} != topology {topology.topology_generation}")
-    positions = read_float32(mesh.positions, 3)
-    if positions.shape[0] != topology.vertex_count:
-        raise ValueError(f"mesh has {positions.shape[0]} vertices, topology says {topology.vertex_count}")
+    positions = _finite(_rows(mesh.positions, 3, "mesh positions"), "mesh positions")
+    n = positions.shape[0]
+    if n != topology.vertex_count:
+        raise ValueError(f"mesh has {n} vertices, topology says {topology.vertex_count}")
+    triangles = read_uint32(topology.triangles)
+    if triangles.size % 3:
+        raise ValueError(f"topology has {triangles.size} triangle indices, not a multiple of 3")
+    if triangles.size and int(triangles.max()) >= n:
+        raise ValueError(f"triangle index {int(triangles.max())} outside the {n} vertices")
+    thickness = _finite(_sized(read_float32(mesh.thickness), n, "thickness"), "thickness")
+    air_flow = _finite(_sized(read_float32(mesh.air_flow), n, "air_flow"), "air_flow")
+    offsets = read_uint32(mesh.film_offsets)
+    if offsets.size and (offsets[0] != 0 or int(offsets[-1]) != n or np.any(np.diff(offsets.astype(np.int64)) < 0)):
+        raise ValueError(f"film offsets {offsets[:8].tolist()}... must rise from 0 to the {n} vertices")
+    films = max(int(offsets.size) - 1, 0)
+    states = _sized(read_uint8(mesh.film_states), films, "film_states")
+    volumes = _finite(_sized(read_float32(mesh.film_volumes), films, "film_volumes"), "film_volumes")
+    wire = _finite(_rows(mesh.wire, 3, "wire"), "wire")
+    solution = float(mesh.solution_level)
+    if not math.isfinite(solution):
+        raise ValueError(f"solution_level {solution} is not finite")
+    # Droplets that do not parse are left out: the film is still shown (they are decoration).
+    try:
+        drop_positions, drop_velocities, drop_radii = msg_to_droplets(droplets) if droplets is not None else _NONE
+    except ValueError:
+        drop_positions, drop_velocities, drop_radii = _NONE
     return MeshView(
-        positions=positions, thickness=read_float32(mesh.thickness), air_flow=read_float32(mesh.air_flow),
-        triangles=read_uint32(topology.triangles, 3), topology_generation=int(mesh.topology_generation),
-        film_offsets=read_uint32(mesh.film_offsets), film_states=read_uint8(mesh.film_states),
-        film_volumes=read_float32(mesh.film_volumes), wire=read_float32(mesh.wire, 3),
-        solution_level=float(mesh.solution_level),
-        droplet_positions=read_float32(droplets.positions, 3) if droplets else _NO_DROPLETS,
-        droplet_velocities=read_float32(droplets.velocities, 3) if droplets else _NO_DROPLETS,
-        droplet_radii=read_float32(droplets.radii) if droplets else np.zeros(0, np.float32),
+        positions=positions, thickness=thickness, air_flow=air_flow, triangles=triangles.reshape(-1, 3),
+        topology_generation=int(mesh.topology_generation), film_offsets=offsets, film_states=states,
+        film_volumes=volumes, wire=wire, solution_level=solution, droplet_positions=drop_positions,
+        droplet_velocities=drop_velocities, droplet_radii=drop_radii,
     )

@@ -43,9 +43,11 @@ class BagPlayerNode(Node):
         if not path:
             raise ParameterError("parameter 'bag' is empty; give a bag directory or .mcap file")
         try:
-            reader = BagReader(path)
+            reader = BagReader(path)  # raises when a torn bag gives no message at all
             wanted = {t for t in self.config["topics"] if t}
             self.messages = [m for m in reader if not wanted or m.topic in wanted]
+            if reader.truncated and not self.messages:
+                raise BagError(f"{reader.truncation()}, none on the topics asked for")
             types = {m.topic: m.msgtype for m in self.messages}
             self.publishers_by_topic = {
                 topic: self.create_publisher(_import_type(msgtype), topic, TOPIC_QOS.get(topic, qos.MESH_QOS))
@@ -53,6 +55,8 @@ class BagPlayerNode(Node):
         except (BagError, ImportError, AttributeError) as exc:
             raise ParameterError(f"parameter 'bag' = {path!r}: {exc}") from exc
         self.skipped = dict(reader.counters)
+        if reader.truncated:  # play what could be read, and say the rest is lost
+            self.get_logger().warning(f"bag {path} is {reader.truncation()}")
         self.pacing = Pacing(self.config["pacing"])
         self.index = 0
         self._done = not self.messages

@@ -10,6 +10,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from bubble_ros.nodes import standby
 from bubble_ros.nodes.params import ParameterError
 from bubble_ros.paths import data_path
 
@@ -29,6 +30,9 @@ def configure_middleware() -> None:
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Build the node, spin until shutdown; a ParameterError exits with status 2 and its message."""
     node = None
+    # bubble_installation's hot standby (`standby: true`): warm up, wait for "start" (or end unused)
+    if os.environ.pop(standby.ENV, None) == "1" and not standby.wait():
+        return 0
     configure_middleware()
     try:
         rclpy.init(args=args)

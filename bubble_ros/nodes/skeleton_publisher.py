@@ -1,13 +1,15 @@
 """skeleton_publisher node: tracked bodies from a synthetic script, a bag, a Kinect driver or an SDK."""
 from __future__ import annotations
 
+import dataclasses
 from enum import Enum
 from typing import Iterator
 
 from rclpy.node import Node
 
 from bubble_ros.input.errors import InputError
-from bubble_ros.input.synthetic import Gesture, SyntheticSource
+from bubble_ros.input.skeleton import SkeletonFrame
+from bubble_ros.input.synthetic import RANDOM_GESTURE, Gesture, SyntheticSource, gesture_for_loop
 from bubble_ros.io import messages as conv
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.params import Param, ParameterError, declare
@@ -27,7 +29,8 @@ class SourceKind(Enum):
 
 PARAMS = (
     Param("source", "synthetic", "Skeleton source.", choices=[k.value for k in SourceKind]),
-    Param("gesture", "straight", "Synthetic gesture (paper Fig. 10a-f, 11b).", choices=[g.value for g in Gesture]),
+    Param("gesture", "straight", "Synthetic gesture (paper Fig. 10a-f, 11b); random: a new one every loop.",
+          choices=[g.value for g in Gesture] + [RANDOM_GESTURE]),
     Param("seed", 1, "Seed of the synthetic noise.", low=0, high=2**31 - 1),
     Param("rate_hz", 30.0, "Synthetic camera rate.", low=1.0, high=240.0),
     Param("duration_s", 0.0, "Synthetic script length (0 = the gesture's own length).", low=0.0, high=86400.0),
@@ -70,8 +73,8 @@ class SkeletonPublisherNode(Node):
         if self.kind is SourceKind.SYNTHETIC:
             self.truth_pub = self.create_publisher(Skeleton, qos.SKELETON_TRUTH, qos.SKELETON_QOS)
             self._loops = 0
-            self._source = self._synthetic(start_ns=1_000_000_000)
-            self._queue = iter(self._source)
+            self._source: SyntheticSource | None = None   # built at the first tick, on the node clock
+            self._last_stamp_ns: int | None = None
             period = 1.0 / (self.config["rate_hz"] * self.config["speed"])
             self.create_timer(period, self._on_synthetic_tick)
         elif self.kind is SourceKind.BAG:
@@ -93,7 +96,8 @@ class SkeletonPublisherNode(Node):
 
     def _synthetic(self, start_ns: int) -> SyntheticSource:
         duration = self.config["duration_s"] or None
-        return SyntheticSource(Gesture(self.config["gesture"]), seed=self.config["seed"] + self._loops,
+        return SyntheticSource(gesture_for_loop(self.config["gesture"], self.config["seed"], self._loops),
+                               seed=self.config["seed"] + self._loops,
                                rate_hz=self.config["rate_hz"], duration_s=duration,
                                second_visitor=self.config["second_visitor"], start_ns=start_ns)
 
@@ -119,18 +123,37 @@ class SkeletonPublisherNode(Node):
             return
         sample = next(self._queue, None)
         if sample is None:
-            if not self.config["loop"]:
-                self._done = True
-                self.get_logger().info(f"synthetic script done: {self.published} skeletons published")
-                return
-            self._loops += 1
-            self._source = self._synthetic(start_ns=self._last_stamp_ns + int(1e9 / self.config["rate_hz"]))
-            self._queue = iter(self._source)
+            if self._source is not None:   # a script ended
+                if not self.config["loop"]:
+                    self._done = True
+                    self.get_logger().info(f"synthetic script done: {self.published} skeletons published")
+                    return
+                self._loops += 1
+            self._start_script()
             sample = next(self._queue)
-        self._last_stamp_ns = sample.truth.stamp_ns
+        truth = self._restamp(sample.truth)
+        self._last_stamp_ns = truth.stamp_ns
         for frame in sample.noisy:
-            self._publish(frame)
-        self.truth_pub.publish(conv.skeleton_to_msg(sample.truth, self.config["frame_id"]))
+            self._publish(self._restamp(frame))
+        self.truth_pub.publish(conv.skeleton_to_msg(truth, self.config["frame_id"]))
+
+    def _start_script(self) -> None:
+        """A (next) script anchored on the node clock now, strictly after the previous one's last stamp:
+        a restarted publisher continues the running graph's timeline instead of going back to 1970."""
+        anchor = self.get_clock().now().nanoseconds
+        if self._last_stamp_ns is not None:
+            anchor = max(anchor, self._last_stamp_ns + int(1e9 / (self.config["rate_hz"] * self.config["speed"])))
+        self._source = self._synthetic(start_ns=anchor)
+        self._queue = iter(self._source)
+
+    def _restamp(self, frame: SkeletonFrame) -> SkeletonFrame:
+        """Script time → node-clock time: at speed s the script's offsets from its start shrink by s, so
+        the stamps keep pace with the clock that times the ticks (and never run ahead of it)."""
+        speed = self.config["speed"]
+        if speed == 1.0 or self._source is None:
+            return frame
+        start = self._source.start_ns
+        return dataclasses.replace(frame, stamp_ns=start + int(round((frame.stamp_ns - start) / speed)))
 
     # --- bag --------------------------------------------------------------------------------------
     def _start_bag(self) -> None:
@@ -141,13 +164,16 @@ class SkeletonPublisherNode(Node):
         if not path:
             raise ParameterError("parameter 'bag_path' is empty; source=bag needs a bag directory or .mcap file")
         try:
-            reader = BagReader(path)
+            reader = BagReader(path)  # raises when a torn bag gives no message at all
             topic = self.config["bag_topic"]
             self._bag = [(m.stamp_ns, m.data) for m in reader if m.topic == topic]
         except BagError as exc:
             raise ParameterError(f"parameter 'bag_path' = {path!r}: {exc}") from exc
+        torn = f" ({reader.truncation()})" if reader.truncated else ""
         if not self._bag:
-            raise ParameterError(f"parameter 'bag_topic' = {self.config['bag_topic']!r}: no messages in {path}")
+            raise ParameterError(f"parameter 'bag_topic' = {self.config['bag_topic']!r}: no messages in {path}{torn}")
+        if torn:
+            self.get_logger().warning(f"bag {path} is {reader.truncation()}; replaying what was recovered")
         self._bag_index = 0
         self._bag_clock_start = None
         self.create_timer(0.002, self._on_bag_tick)
@@ -175,7 +201,7 @@ class SkeletonPublisherNode(Node):
     # --- live cameras -----------------------------------------------------------------------------
     def _on_markers(self, msg) -> None:
         stamp_markers = [(m.id, m.pose.position.x, m.pose.position.y, m.pose.position.z,
-                          conv.stamp_to_ns(m.header.stamp)) for m in msg.markers]
+                          conv.stamp_to_ns(m.header.stamp)) for m in msg.markers if m.action == m.ADD]
         for frame in self._bridge.convert(stamp_markers):
             self._publish(frame)
 

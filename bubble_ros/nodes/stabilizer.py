@@ -8,8 +8,11 @@ from bubble_ros.input.errors import InputError
 from bubble_ros.input.stabilizer import StabilizerConfig, WandStabilizer
 from bubble_ros.io import messages as conv
 from bubble_ros.nodes import qos
+from bubble_ros.nodes.health import CounterDelta, Health, describe_counts
 from bubble_ros.nodes.params import Param, declare, declare_config
+from bubble_ros.nodes.rates import NS_PER_S, RateLimiter
 from bubble_ros.nodes.runner import run_node
+from bubble_ros.nodes.throttle import ThrottledLog
 from bubble_ros_msgs.msg import Skeleton, WandPair
 from diagnostic_msgs.msg import DiagnosticArray
 
@@ -19,7 +22,17 @@ PARAMS = (
           low=0.1, high=60.0),
     Param("hold_rate_hz", 30.0, "Rate of the held-wand messages while nobody is tracked.", low=1.0, high=240.0),
     Param("diagnostics_period_s", 1.0, "Period of the counters on /diagnostics.", low=0.1, high=60.0),
+    Param("max_rate_hz", 60.0, "Most WandPair messages per second whatever the skeleton rate (every skeleton is "
+          "filtered; in between the newest estimate wins).", low=1.0, high=240.0),
+    Param("input_timeout_s", 10.0, "No skeleton message at all for this long: diagnostics ERROR.", low=0.1,
+          high=86400.0),
+    Param("no_visitor_s", 60.0, "Skeletons but no tracked visitor for this long: diagnostics WARN.", low=0.1,
+          high=86400.0),
 )
+# Counters that describe normal tracking (not a rejected input): shown in the values, never a warning.
+_INFO_COUNTERS = frozenset({"inferred", "not_tracked", "body_switch", "gap_reset", "speed_clamped", "accel_clamped",
+                            "gate_fused", "gate_reacquired"})
+_RESYNC = "stamp_resync"  # accepted, but a technician should know the camera clock jumped
 
 
 class StabilizerNode(Node):
@@ -33,7 +46,14 @@ class StabilizerNode(Node):
         _warm_up(config)
         self.selector = BodySelector(declare_config(self, BodySelectorConfig, (InputError,), prefix="bodies."))
         self.malformed = 0
+        self._rejected_log = ThrottledLog(self.get_logger())  # cheap under a flood of bad input
         self.published = 0
+        self.skeletons = 0
+        self.limiter: RateLimiter = RateLimiter(self.config["max_rate_hz"])
+        self.health = Health("bubble_ros/stabilizer")
+        self._rejections = CounterDelta()
+        self._started_clock_ns = self.get_clock().now().nanoseconds
+        self._last_visitor_clock_ns: int | None = None  # node clock of the last estimate with a tracked wand
         self._last_input_ns: int | None = None      # stamp of the newest skeleton
         self._last_input_clock_ns: int | None = None  # node clock when it arrived
         self.pub = self.create_publisher(WandPair, qos.WANDS, qos.WANDS_QOS)
@@ -41,19 +61,23 @@ class StabilizerNode(Node):
         self.create_subscription(Skeleton, qos.SKELETON, self.on_skeleton, qos.SKELETON_QOS)
         self.create_timer(1.0 / self.config["hold_rate_hz"], self.on_hold_tick)
         self.create_timer(self.config["diagnostics_period_s"], self.on_diagnostics)
+        # Publishes a pending (rate-limited) estimate one period after the last publish; idle otherwise.
+        self._rate_timer = self.create_timer(1.0 / self.config["max_rate_hz"], self.on_rate_tick)
+        self._rate_timer.cancel()
 
     def on_skeleton(self, msg: Skeleton) -> None:
         try:
             frame = conv.msg_to_skeleton(msg)
         except InputError as exc:
             self.malformed += 1
-            self.get_logger().warning(f"skeleton rejected: {exc}", throttle_duration_sec=5.0)
+            self._rejected_log.warning(f"skeleton rejected: {exc}")
             return
         self._last_input_clock_ns = self.get_clock().now().nanoseconds
+        self.skeletons += 1
         if not self.selector.offer(frame):
             return
         self._last_input_ns = frame.stamp_ns
-        estimate = self.stabilizer.update(frame)
+        estimate = self.stabilizer.update(frame, now_ns=self.get_clock().now().nanoseconds)
         if estimate is not None:
             self._publish(estimate)
 
@@ -61,26 +85,77 @@ class StabilizerNode(Node):
         """Nobody tracked for a while: hold the wands, stamped on from the last input."""
         if self._last_input_clock_ns is None or self._last_input_ns is None:
             return
-        silent_ns = self.get_clock().now().nanoseconds - self._last_input_clock_ns
-        if silent_ns < self.config["hold_after_s"] * 1e9:
+        now_ns = self.get_clock().now().nanoseconds
+        silent_ns = now_ns - self._last_input_clock_ns
+        last_ns = self.stabilizer.last_stamp_ns
+        if silent_ns < self.config["hold_after_s"] * 1e9 or last_ns is None:
             return
-        # One hold period per tick past the last input: never far ahead of frames still queued.
-        self._last_input_ns += int(1e9 / self.config["hold_rate_hz"])
-        estimate = self.stabilizer.hold(self._last_input_ns)
+        # One hold period per tick past the last accepted stamp (so a rejected future stamp is never the
+        # base, and a resync is followed), never ahead of the node clock.
+        stamp_ns = min(last_ns + int(1e9 / self.config["hold_rate_hz"]), now_ns)
+        if stamp_ns <= last_ns:
+            return
+        estimate = self.stabilizer.hold(stamp_ns, now_ns=now_ns)
         if estimate is not None:
             self._publish(estimate)
 
     def _publish(self, estimate) -> None:
+        """Offer an estimate to the rate limiter: sent now, or kept pending for on_rate_tick (newest wins)."""
+        now_ns = self.get_clock().now().nanoseconds
+        if estimate.left.tracked or estimate.right.tracked:
+            self._last_visitor_clock_ns = now_ns
+        ready = self.limiter.offer(estimate, estimate.stamp_ns, now_ns)
+        if ready is not None:
+            self._send(ready)
+        elif self._rate_timer.is_canceled():
+            self._rate_timer.reset()
+
+    def on_rate_tick(self) -> None:
+        ready = self.limiter.due(self.get_clock().now().nanoseconds)
+        if ready is not None:
+            self._send(ready)
+        elif not self.limiter.pending:
+            self._rate_timer.cancel()
+
+    def _send(self, estimate) -> None:
         self.pub.publish(conv.wands_to_msg(estimate, self.config["frame_id"]))
         self.published += 1
+        self._rate_timer.reset()  # the next pending one goes exactly one period after this
 
     def on_diagnostics(self) -> None:
+        """Counters and the health of the last period (no input: ERROR; no visitor, rejections: WARN)."""
+        now_ns = self.get_clock().now().nanoseconds
         values: dict[str, float | int | str] = {f"rejected_{k}": v for k, v in self.stabilizer.counters.items()}
         values.update(malformed=self.malformed, published=self.published,
                       driving_body=self.selector.active_body if self.selector.active_body is not None else -1,
-                      method=self.stabilizer.config.method.value)
-        stamp = self._last_input_ns if self._last_input_ns is not None else self.get_clock().now().nanoseconds
-        self.diag_pub.publish(conv.diagnostics_msg(stamp, "bubble_ros/stabilizer", values))
+                      method=self.stabilizer.config.method.value, skeletons=self.skeletons,
+                      coalesced=self.limiter.coalesced, max_rate_hz=float(self.config["max_rate_hz"]))
+        self._assess(now_ns)
+        self.diag_pub.publish(self.health.report(now_ns, values, ok_text="tracking"))
+
+    def _assess(self, now_ns: int) -> None:
+        period_s = self.config["diagnostics_period_s"]
+        since = self._started_clock_ns if self._last_input_clock_ns is None else self._last_input_clock_ns
+        silent_s = (now_ns - since) / NS_PER_S
+        if silent_s >= self.config["input_timeout_s"]:
+            sources = self.count_publishers(qos.SKELETON)
+            hint = "" if sources else ": is the camera node / skeleton_publisher running?"
+            self.health.error(f"no skeleton input for {silent_s:.0f} s ({sources} publisher(s) on {qos.SKELETON}{hint})")
+        else:
+            seen = self._started_clock_ns if self._last_visitor_clock_ns is None else self._last_visitor_clock_ns
+            lonely_s = (now_ns - seen) / NS_PER_S
+            if lonely_s >= self.config["no_visitor_s"]:
+                self.health.warn(f"no visitor tracked for {lonely_s:.0f} s (skeletons arrive, but no tracked wrist "
+                                 "in the installation volume)")
+        events = {k: v for k, v in self.stabilizer.counters.items() if k not in _INFO_COUNTERS}
+        events["malformed"] = self.malformed
+        grown = self._rejections.since_last(events)
+        resyncs = grown.pop(_RESYNC, 0)
+        if grown:
+            self.health.warn(f"rejected {sum(grown.values())} input(s) in the last {period_s:g} s: "
+                             f"{describe_counts(grown)}")
+        if resyncs:
+            self.health.warn(f"skeleton stamps jumped back {resyncs} time(s): filters re-synchronised")
 
 
 def _warm_up(config: StabilizerConfig) -> None:

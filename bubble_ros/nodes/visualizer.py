@@ -1,6 +1,11 @@
-"""visualizer node: mirrors skeletons, wands, film, droplets and diagnostics to Rerun."""
+"""visualizer node: mirrors skeletons, wands, film, droplets and diagnostics to Rerun.
+
+Recordings never overwrite one another (a file per start, rotated by size/duration, the last N kept)
+and are written without the .rrd footer, whose per-chunk manifest would grow in memory all day.
+"""
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from rclpy.node import Node
@@ -8,18 +13,48 @@ from rclpy.node import Node
 from bubble_ros.input.errors import InputError
 from bubble_ros.io import messages as conv
 from bubble_ros.nodes import qos
+from bubble_ros.nodes.health import CounterDelta, Health, describe_counts
 from bubble_ros.nodes.params import Param, ParameterError, declare
 from bubble_ros.nodes.runner import run_node
+from bubble_ros.nodes.throttle import ThrottledLog
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.thinfilm import ColourMode
-from bubble_ros.viz.rerun_logger import OutputMode, RerunLogger, RerunOptions
+from bubble_ros.viz.rerun_logger import OutputMode, RerunLogger, RerunOptions, RrdNaming
+from bubble_ros.viz.rrd_files import Rotation
 from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, WandPair
 from diagnostic_msgs.msg import DiagnosticArray
 
 PARAMS = (
-    Param("output", OutputMode.SAVE.value, "Where the recording goes.", choices=[m.value for m in OutputMode]),
-    Param("rrd_path", "out/bubble.rrd", "Recording file for output=save or save_and_connect."),
-    Param("url", "rerun+http://127.0.0.1:9876/proxy", "Viewer address for output=connect."),
+    Param("output", OutputMode.SAVE.value, "Where the recording goes. save: .rrd files (a viewer can follow the "
+          "newest: rerun out/bubble.rrd); serve: a gRPC server at url's host:port that viewers connect to, keeping "
+          "at most server_memory_limit; connect: a viewer that must stay up (while it is unreachable Rerun buffers, "
+          "then blocks this node).", choices=[m.value for m in OutputMode]),
+    Param("rrd_path", "out/bubble.rrd", "Recording for output=save or save_and_connect. With rrd_naming=session "
+          "each start writes <stem>_<UTC start>_<k>.rrd (k counts rotations) and rrd_path becomes a symlink to "
+          "the newest file: a restart never overwrites a recording."),
+    Param("rrd_naming", RrdNaming.SESSION.value, "session: a new file per start and rotation; exact: rrd_path "
+          "itself, overwritten on every start (one-off runs).", choices=[m.value for m in RrdNaming]),
+    Param("rotate_mb", 1024.0, "Start the next recording file once the current one holds this many MB "
+          "(0 = no size limit; needs rrd_naming=session).", low=0.0, high=1e6),
+    Param("rotate_s", 600.0, "Start the next recording file after this many seconds of wall time (0 = no time "
+          "limit; needs rrd_naming=session). Rerun's file writer also grows ~0.2 MB per minute until its file "
+          "closes: rotation keeps that bounded.", low=0.0, high=1e7),
+    Param("keep_files", 72, "Keep only the newest this many recording files of rrd_path (72 x 10 min = 12 h), "
+          "deleting older ones at each rotation (0 = keep all).", low=0, high=100000),
+    Param("rrd_footer", False, "Write the .rrd footer (chunk manifest, faster seeking) at each file's close. "
+          "Rerun keeps that manifest in memory until the file closes (~18 MB per minute of this node's chunks at "
+          "Rerun's 0.2 s tick), so it is off for day-long runs; rotation bounds it when on."),
+    Param("flush_tick_s", 0.5, "Rerun batcher period: fewer, larger chunks (smaller files, less footer memory); "
+          "a live viewer lags by up to this much.", low=0.01, high=60.0),
+    Param("viewer_memory_limit", "25%", "output=spawn: the spawned viewer drops its oldest data beyond this "
+          "(e.g. 2GB or 25%). A viewer you start yourself for output=connect: rerun --memory-limit 2GB."),
+    Param("diagnostics_period_s", 1.0, "Period of this node's health on /diagnostics.", low=0.1, high=60.0),
+    Param("no_mesh_warn_s", 5.0, "WARN when no film mesh was shown for this long (ERROR after 6x this).",
+          low=0.1, high=3600.0),
+    Param("url", "rerun+http://127.0.0.1:9876/proxy", "Viewer address for output=connect; served address for "
+          "output=serve (0.0.0.0 to let other machines connect)."),
+    Param("server_memory_limit", "256MB", "output=serve: data kept for viewers that connect late; the oldest is "
+          "dropped beyond this (e.g. 256MB or 5%)."),
     Param("colour_mode", ColourMode.INTERFERENCE.value, "Film colouring.", choices=[m.value for m in ColourMode]),
     Param("film_every_n", 1, "Log every n-th film frame (decimation for day-long runs).", low=1, high=1000),
     Param("film_interval_s", 0.5, "And at most one film frame per this much stamp time (0 = every frame).", low=0.0, high=60.0),
@@ -35,39 +70,56 @@ class VisualizerNode(Node):
         self.config = declare(self, PARAMS)
         rrd = Path(self.config["rrd_path"])
         output = OutputMode(self.config["output"])
-        if output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT):
-            rrd.parent.mkdir(parents=True, exist_ok=True)
+        naming = RrdNaming(self.config["rrd_naming"])
+        session = naming is RrdNaming.SESSION
+        rotation = Rotation(self.config["rotate_mb"] if session else 0.0, self.config["rotate_s"] if session else 0.0,
+                            self.config["keep_files"] if session else 0)
         options = RerunOptions(output=output, rrd_path=rrd, url=self.config["url"],
                                colour_mode=ColourMode(self.config["colour_mode"]),
                                film_every_n=self.config["film_every_n"],
-                               film_interval_s=self.config["film_interval_s"])
+                               film_interval_s=self.config["film_interval_s"],
+                               naming=naming, rotation=rotation, write_footer=self.config["rrd_footer"],
+                               flush_tick_s=self.config["flush_tick_s"],
+                               viewer_memory_limit=self.config["viewer_memory_limit"],
+                               server_memory_limit=self.config["server_memory_limit"])
         try:
             self.logger = RerunLogger(options)
-        except RenderError as exc:
+        except (RenderError, OSError) as exc:
             raise ParameterError(f"parameter 'output' = {output.value!r}: {exc}") from exc
         self.topology: FilmTopology | None = None
         self.droplets: Droplets | None = None
         self.wire = None
         self.meshes = 0
         self.rejected = 0
+        self.health = Health("bubble_ros/visualizer")
+        self._events = CounterDelta()
+        self._last_mesh_s = time.monotonic()
+        self.diag_pub = self.create_publisher(DiagnosticArray, qos.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+        self.create_timer(self.config["diagnostics_period_s"], self.on_health)
+        self._rejected_log = ThrottledLog(self.get_logger())  # cheap under a flood of bad input
         self.create_subscription(Skeleton, qos.SKELETON, self.on_skeleton, qos.SKELETON_QOS)
         self.create_subscription(WandPair, qos.WANDS, self.on_wands, qos.WANDS_QOS)
         self.create_subscription(FilmTopology, qos.FILM_TOPOLOGY, self.on_topology, qos.LATCHED_QOS)
         self.create_subscription(FilmMesh, qos.FILM_MESH, self.on_mesh, qos.MESH_QOS)
         self.create_subscription(Droplets, qos.DROPLETS, self.on_droplets, qos.MESH_QOS)
         self.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, self.on_diagnostics, qos.DIAGNOSTICS_QOS)
-        self.get_logger().info(f"Rerun output: {output.value} {rrd if output is not OutputMode.CONNECT else ''}")
+        self.get_logger().info(f"Rerun output: {output.value} "
+                               f"{self.logger.rrd_file if self.logger.rrd_file is not None else self.config['url']}")
 
     def on_skeleton(self, msg: Skeleton) -> None:
         if not self.config["log_skeleton"]:
             return
         try:
-            self.logger.log_skeleton(conv.msg_to_skeleton(msg))
+            self.logger.log_skeleton(conv.msg_to_skeleton(msg, require_finite=True))
         except (InputError, RenderError):
             self.rejected += 1
 
     def on_wands(self, msg: WandPair) -> None:
-        left, right = conv.msg_to_wand_views(msg)
+        try:
+            left, right = conv.msg_to_wand_views(msg)
+        except InputError:  # a non-finite wand is not drawn
+            self.rejected += 1
+            return
         self.logger.log_wands(conv.stamp_to_ns(msg.header.stamp), left, right)
 
     def on_topology(self, msg: FilmTopology) -> None:
@@ -85,12 +137,15 @@ class VisualizerNode(Node):
             self.logger.log_snapshot(conv.stamp_to_ns(msg.header.stamp), view)
         except (ValueError, RenderError) as exc:
             self.rejected += 1
-            self.get_logger().warning(f"mesh not shown: {exc}", throttle_duration_sec=5.0)
+            self._rejected_log.warning(f"mesh not shown: {exc}")
             return
         self.droplets = None
         self.meshes += 1
+        self._last_mesh_s = time.monotonic()
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        if any(s.name == self.health.name for s in msg.status):
+            return  # our own health: not a figure of the graph
         stamp = conv.stamp_to_ns(msg.header.stamp)
         figures: dict[str, float] = {}
         for status_name, values in conv.diagnostics_values(msg).items():
@@ -101,9 +156,40 @@ class VisualizerNode(Node):
                     continue
         self.logger.log_diagnostics(stamp, figures)
 
+    def on_health(self) -> None:
+        """OK while meshes are shown; WARN on rejected input or no mesh for no_mesh_warn_s, ERROR after 6x."""
+        now_s = time.monotonic()
+        counts = {"rejected": self.rejected, **{k: v for k, v in self.logger.counters.items()
+                                                if not k.startswith("logged:")}}
+        grown = self._events.since_last(counts)
+        if grown.get("rejected"):
+            self.health.warn(f"{grown['rejected']} messages rejected (not shown) in the last period")
+        limits = {k: v for k, v in grown.items() if k.endswith("over_limit") or k in ("flush_failed", "latest_link_failed")}
+        if limits:
+            self.health.warn(describe_counts(limits))
+        quiet_s = now_s - self._last_mesh_s
+        warn_s = self.config["no_mesh_warn_s"]
+        if quiet_s >= 6.0 * warn_s:
+            self.health.error(f"no film mesh shown for {quiet_s:.0f} s (is the simulator running?)")
+        elif quiet_s >= warn_s:
+            self.health.warn(f"no film mesh shown for {quiet_s:.0f} s")
+        rrd = self.logger.rrd_file
+        values: dict[str, float | int | str] = {
+            "meshes": self.meshes, "rejected": self.rejected, "seconds_since_mesh": round(quiet_s, 3),
+            "film_logged": self.logger.counters["film_logged"], "rotations": self.logger.counters["rotations"],
+            "rrd_file": str(rrd) if rrd is not None else "", "rrd_bytes": _size(rrd)}
+        self.diag_pub.publish(self.health.report(self.get_clock().now().nanoseconds, values, ok_text="showing the film"))
+
     def destroy_node(self) -> None:
         self.logger.close()
         super().destroy_node()
+
+
+def _size(path: Path | None) -> int:
+    try:
+        return path.stat().st_size if path is not None else 0
+    except OSError:
+        return 0
 
 
 def main(args: list[str] | None = None) -> int:

@@ -6,6 +6,7 @@ for unpolarised light, integrated over 380-780 nm against the CIE 1931 2-degree 
 
 from __future__ import annotations
 
+import os
 from enum import Enum
 from functools import lru_cache
 
@@ -69,11 +70,41 @@ def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=1)
 def interference_table() -> np.ndarray:
-    """sRGB uint8 over (cos_view sample, thickness sample), 1 nm x 1/64 apart; built once per process."""
+    """sRGB uint8 over (cos_view sample, thickness sample), 1 nm x 1/64 apart. Building it costs ~10 s of CPU
+    (a visualizer's first mesh used to wait for it): built once per machine into __pycache__, keyed by the
+    source of this module and of cie.py, then loaded (~1 ms)."""
+    import hashlib
+    from pathlib import Path
+
+    key = hashlib.sha256(Path(__file__).read_bytes() + Path(cie.__file__).read_bytes()).hexdigest()[:16]
+    cache = Path(__file__).parent / "__pycache__" / f"thinfilm.interference_table.{key}.npy"
+    try:
+        table = np.load(cache)
+        if table.dtype == np.uint8 and table.shape == (COS_VIEW_SAMPLES, _thickness_samples().size, 3):
+            return table
+    except (OSError, ValueError, EOFError):
+        pass
+    table = _build_interference_table()
+    try:
+        cache.parent.mkdir(exist_ok=True)
+        tmp = cache.with_suffix(f".{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.save(f, table)
+        tmp.replace(cache)
+    except OSError:
+        pass  # a read-only install computes it per process
+    return table
+
+
+def _thickness_samples() -> np.ndarray:
+    return np.arange(0.0, MAX_THICKNESS_M + 0.5 * THICKNESS_STEP_M, THICKNESS_STEP_M)
+
+
+def _build_interference_table() -> np.ndarray:
     wavelengths = np.arange(380.0, 781.0, 1.0)  # 1 nm: thick films oscillate fast in wavelength
     weights = cie.colour_matching(wavelengths) * cie.d65(wavelengths)[:, None]
     weights /= weights[:, 1].sum()  # a perfect mirror has Y = 1
-    thickness = np.arange(0.0, MAX_THICKNESS_M + 0.5 * THICKNESS_STEP_M, THICKNESS_STEP_M)
+    thickness = _thickness_samples()
     cos_samples = np.linspace(0.0, 1.0, COS_VIEW_SAMPLES)
     table = np.empty((COS_VIEW_SAMPLES, thickness.size, 3), dtype=np.uint8)
     for k, cos_view in enumerate(cos_samples):

@@ -6,12 +6,14 @@ Topics are found by type, so any recording of the graph works. Pure (rosbags + m
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
 
 from bubble_ros.io.bags import BagReader
+from bubble_ros.io.errors import BagError
 from bubble_ros.render.demo import DemoSnapshot
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.raster import Camera, orbit_camera, render_snapshot, write_gif, write_png
@@ -86,7 +88,7 @@ def snapshots(reader: BagReader) -> Iterator[tuple[int, DemoSnapshot]]:
     reader.counters["mesh_without_topology"] += assembler.meshes_without_topology
 
 
-def render_bag(bag: str | Path, out_dir: str | Path, every: int = 1, width: int = 640, height: int = 480,
+def render_bag(bag: str | Path | BagReader, out_dir: str | Path, every: int = 1, width: int = 640, height: int = 480,
                mode: ColourMode = ColourMode.INTERFERENCE, camera: Camera | None = None,
                gif_fps: float | None = None) -> list[Path]:
     """Write frame_<stamp>.png for every `every`-th film frame of a bag (and film.gif); returns the PNGs."""
@@ -95,7 +97,8 @@ def render_bag(bag: str | Path, out_dir: str | Path, every: int = 1, width: int 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written, frames = [], []
-    for index, (stamp, snap) in enumerate(snapshots(BagReader(bag))):
+    reader = bag if isinstance(bag, BagReader) else BagReader(bag)
+    for index, (stamp, snap) in enumerate(snapshots(reader)):
         if index % every:
             continue
         view = camera or orbit_camera(snap.positions.mean(axis=0) if len(snap.positions) else (0, 0, 1), 2.5)
@@ -135,10 +138,18 @@ def bag_to_rerun(bag: str | Path, logger: RerunLogger) -> dict[str, int]:
                 logger.log_snapshot(stamp_ns(msg.header), snap)
     counters = dict(reader.counters)
     counters["mesh_without_topology"] = assembler.meshes_without_topology
+    if reader.truncated:
+        counters["truncated_bytes"] = reader.truncated_bytes
+        counters["recovered_messages"] = reader.yielded
     return counters
 
 
-def main_render(argv: list[str] | None = None) -> None:
+def _torn(reader_counters: dict[str, int]) -> str:
+    return (f"truncated: {reader_counters['recovered_messages']} messages recovered, "
+            f"{reader_counters['truncated_bytes']} bytes unreadable")
+
+
+def main_render(argv: list[str] | None = None) -> int:
     """Console entry point: bag -> PNG frames (and optionally a GIF)."""
     parser = argparse.ArgumentParser(description="Render a bag's film frames to PNG without a display.")
     parser.add_argument("bag")
@@ -148,11 +159,19 @@ def main_render(argv: list[str] | None = None) -> None:
     parser.add_argument("--mode", choices=[m.value for m in ColourMode], default=ColourMode.INTERFERENCE.value)
     parser.add_argument("--gif-fps", type=float, default=None)
     args = parser.parse_args(argv)
-    paths = render_bag(args.bag, args.out_dir, args.every, *args.size, ColourMode(args.mode), gif_fps=args.gif_fps)
+    try:
+        reader = BagReader(args.bag)
+        paths = render_bag(reader, args.out_dir, args.every, *args.size, ColourMode(args.mode), gif_fps=args.gif_fps)
+    except (BagError, RenderError) as exc:  # a torn bag that gave nothing says so here
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if reader.truncated:
+        print(f"warning: {args.bag} is {reader.truncation()}", file=sys.stderr)
     print(f"wrote {len(paths)} frames to {args.out_dir}")
+    return 0
 
 
-def main_rrd(argv: list[str] | None = None) -> None:
+def main_rrd(argv: list[str] | None = None) -> int:
     """Console entry point: bag -> .rrd (open with `rerun file.rrd`), or stream it to a viewer."""
     parser = argparse.ArgumentParser(description="Convert a bubble_ros bag to a Rerun recording.")
     parser.add_argument("bag")
@@ -174,7 +193,15 @@ def main_rrd(argv: list[str] | None = None) -> None:
     options = RerunOptions(output=output, rrd_path=rrd, url=args.connect or RerunOptions().url,
                            film_interval_s=args.film_interval, colour_mode=ColourMode(args.mode))
     logger = RerunLogger(options)
-    counters = bag_to_rerun(args.bag, logger)
+    try:
+        counters = bag_to_rerun(args.bag, logger)
+    except BagError as exc:
+        logger.close()
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     logger.close()
+    if "truncated_bytes" in counters:
+        print(f"warning: {args.bag} is {_torn(counters)}", file=sys.stderr)
     print(f"logged {args.bag} -> {output.value} {rrd if output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT) else ''}"
           f" skipped: {counters}")
+    return 0

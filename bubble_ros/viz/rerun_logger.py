@@ -3,21 +3,30 @@
 Pure (no rclpy). The film's triangles are logged only when its topology generation changes; other
 frames carry positions and vertex colours as a partial Mesh3D update. Film frames are decimated
 (every n-th and at most one per `film_interval_s` of stamp time) to bound a day-long recording.
+
+Memory: Rerun's FileSink keeps a manifest row per chunk for the .rrd footer until the file closes
+(~18 MB per live minute of this logger's chunks), so a day-long session writes without a footer
+(`write_footer=False`), cuts fewer chunks (`flush_tick_s`) and/or rotates files (`rotation`).
+Entity paths from input (body ids, diagnostics names) are bounded, so absurd input cannot grow them.
 """
 
 from __future__ import annotations
 
-from collections import Counter, deque
-from dataclasses import dataclass
+import os
+from collections import Counter, OrderedDict, deque
+from dataclasses import dataclass, field
+from datetime import timedelta
 from enum import Enum
 from pathlib import Path
 from typing import Any, Mapping, Protocol
+from urllib.parse import urlparse
 
 import numpy as np
 import rerun as rr
 
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.thinfilm import ColourMode, vertex_colours
+from bubble_ros.viz.rrd_files import Rotation, SessionFiles
 
 TIMELINE = "ros_time"
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -36,15 +45,27 @@ BONES: tuple[tuple[str, str], ...] = (
     ("ankle_right", "foot_right"),
 )
 TRACKING_COLOURS = np.array([[90, 90, 90], [230, 180, 40], [60, 220, 90]], dtype=np.uint8)  # not/inferred/tracked
+MAX_BODIES = 16  # bodies drawn at once (a Kinect tracks 6); more are counted, not drawn
+MAX_DIAGNOSTIC_SERIES = 512  # distinct diagnostics/<name> series; new names beyond are counted, not logged
+MAX_COUNTED_ENTITIES = 256  # per-entity `logged:` counters; the rest count as `logged:other`
 
 
 class OutputMode(Enum):
     """Where the recording goes."""
 
     SPAWN = "spawn"  # start a local viewer and stream to it
-    CONNECT = "connect"  # stream to a running viewer at url
+    CONNECT = "connect"  # stream to a running viewer at url (Rerun buffers, then blocks, while it is gone)
     SAVE = "save"  # write an .rrd file
     SAVE_AND_CONNECT = "save_and_connect"  # both
+    SERVE = "serve"  # host a gRPC server at url's host:port; viewers connect and leave at will, memory bounded
+
+
+class RrdNaming(Enum):
+    """How rrd_path names the recording file(s)."""
+
+    EXACT = "exact"  # rrd_path itself, overwritten (one-off tools, tests)
+    SESSION = "session"  # <stem>_<UTC start>_<k>.rrd per start and rotation, never overwritten; rrd_path
+    #                      becomes a symlink to the newest file
 
 
 @dataclass(frozen=True)
@@ -62,13 +83,32 @@ class RerunOptions:
     colour_mode: ColourMode = ColourMode.INTERFERENCE
     value_range: tuple[float, float] | None = None  # false-colour range (None: min..max per frame)
     view_point: tuple[float, float, float] | None = None  # eye for Fresnel colour (None: normal incidence)
+    naming: RrdNaming = RrdNaming.EXACT
+    rotation: Rotation = field(default_factory=Rotation)  # needs naming=SESSION when it rotates
+    write_footer: bool = True  # the .rrd footer's manifest grows in memory with every chunk until close
+    flush_tick_s: float | None = None  # Rerun batcher tick (None: Rerun's 0.2 s); longer = fewer chunks
+    viewer_memory_limit: str = "25%"  # output=spawn: the viewer drops its oldest data beyond this
+    server_memory_limit: str = "256MB"  # output=serve: what the server keeps for late viewers (oldest dropped)
+    body_timeout_s: float = 2.0  # a body unseen this long (stamp time) is cleared from the view
+
+    @property
+    def saves(self) -> bool:
+        return self.output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT)
 
     def validate(self) -> None:
         """Raise RenderError for settings that cannot work."""
-        if self.output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT) and self.rrd_path is None:
+        if self.saves and self.rrd_path is None:
             raise RenderError(f"output {self.output.value} needs rrd_path")
         if self.film_every_n < 1 or self.film_interval_s < 0 or self.trail_points < 2 or self.trail_interval_s < 0:
             raise RenderError("film_every_n >= 1, trail_points >= 2 and non-negative intervals are required")
+        self.rotation.validate()
+        rotates = self.rotation.rotate_mb > 0 or self.rotation.rotate_s > 0 or self.rotation.keep_files > 0
+        if rotates and self.naming is not RrdNaming.SESSION:
+            raise RenderError("rotate_mb/rotate_s/keep_files need naming=session (an exact file cannot rotate)")
+        if self.flush_tick_s is not None and not 0.0 < self.flush_tick_s <= 60.0:
+            raise RenderError(f"flush_tick_s must be in (0, 60], got {self.flush_tick_s}")
+        if self.body_timeout_s <= 0:
+            raise RenderError(f"body_timeout_s must be > 0, got {self.body_timeout_s}")
 
 
 class WandLike(Protocol):
@@ -102,18 +142,44 @@ class BodySample:
     tracking_state: np.ndarray
 
 
-def _stream(options: RerunOptions) -> rr.RecordingStream:
-    """A recording stream with the sinks the options ask for."""
-    stream = rr.RecordingStream(options.application_id)
+def _stream(options: RerunOptions, path: Path | None) -> rr.RecordingStream:
+    """A recording stream with the sinks the options ask for (path: the file for the save modes)."""
+    batcher = None
+    if options.flush_tick_s is not None:
+        batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=options.flush_tick_s))
+    stream = rr.RecordingStream(options.application_id, batcher_config=batcher)
     if options.output is OutputMode.SPAWN:
-        stream.spawn()
-    elif options.output is OutputMode.CONNECT:
-        stream.connect_grpc(options.url)
-    elif options.output is OutputMode.SAVE:
-        stream.save(str(options.rrd_path))
-    elif options.output is OutputMode.SAVE_AND_CONNECT:
-        stream.set_sinks(rr.FileSink(str(options.rrd_path)), rr.GrpcSink(options.url))
+        stream.spawn(memory_limit=options.viewer_memory_limit)
+    else:
+        stream.set_sinks(*_sinks(options, path))
     return stream
+
+
+def _sinks(options: RerunOptions, path: Path | None) -> list[Any]:
+    sinks: list[Any] = []
+    if options.saves:
+        sinks.append(rr.FileSink(str(path), write_footer=options.write_footer))
+    if options.output in (OutputMode.CONNECT, OutputMode.SAVE_AND_CONNECT):
+        sinks.append(rr.GrpcSink(options.url))
+    if options.output is OutputMode.SERVE:
+        address = urlparse(options.url.replace("rerun+", "", 1))
+        sinks.append(rr.GrpcServerSink(bind_ip=address.hostname or "127.0.0.1", port=address.port or 9876,
+                                       server_memory_limit=options.server_memory_limit))
+    return sinks
+
+
+def _link_latest(base: Path, target: Path) -> bool:
+    """Point base at target (a relative symlink, replaced atomically); never replaces a regular file."""
+    if base.exists() and not base.is_symlink():
+        return False
+    partial = base.with_name(f".{base.name}.{os.getpid()}.link")
+    try:
+        partial.unlink(missing_ok=True)
+        partial.symlink_to(target.name)
+        os.replace(partial, base)
+    except OSError:
+        return False
+    return True
 
 
 class RerunLogger:
@@ -122,21 +188,63 @@ class RerunLogger:
     def __init__(self, options: RerunOptions = RerunOptions(), stream: rr.RecordingStream | None = None):
         options.validate()
         self.options = options
-        self.stream = stream if stream is not None else _stream(options)
         self.counters: Counter[str] = Counter()
+        self.files: SessionFiles | None = None  # session naming: the files of this start
+        path = options.rrd_path
+        if stream is None and options.saves and options.naming is RrdNaming.SESSION:
+            self.files = SessionFiles(Path(options.rrd_path), options.rotation)
+            path = self._open_file()
+        elif options.saves:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+        self.stream = stream if stream is not None else _stream(options, path)
         self._film_generation: int | None = None
         self._film_frames = 0
         self._last_film_ns: int | None = None
         self._trails: dict[str, deque[np.ndarray]] = {}
         self._last_trail_ns: int | None = None
         self._joint_names: dict[str, list[str]] = {}
+        self._bodies: OrderedDict[str, int] = OrderedDict()  # entity base -> last stamp, oldest first
+        self._series: set[str] = set()
+
+    @property
+    def rrd_file(self) -> Path | None:
+        """The file being written now (None when not saving)."""
+        if self.files is not None:
+            return self.files.current
+        return Path(self.options.rrd_path) if self.options.saves else None
+
+    def rotate(self) -> Path:
+        """Finish the current file and go on in the next one (same recording id: a viewer joins them)."""
+        if self.files is None:
+            raise RenderError("only naming=session recordings rotate")
+        path = self._open_file()
+        self.stream.set_sinks(*_sinks(self.options, path))  # flushes and closes the previous file
+        # Every file stands alone: triangles, joint labels and trails again in the first frames.
+        self._film_generation = None
+        self._joint_names.clear()
+        self._last_trail_ns = None
+        self.counters["rotations"] += 1
+        return path
+
+    def _open_file(self) -> Path:
+        assert self.files is not None
+        path = self.files.open_next()
+        if not _link_latest(self.files.base, path):
+            self.counters["latest_link_failed"] += 1
+        return path
 
     # the one seam every record goes through (tests count calls here)
     def _log(self, stamp_ns: int, entity: str, archetype: Any, static: bool = False) -> None:
+        if self.files is not None and self.files.due():
+            self.rotate()
         if not static:
             self.stream.set_time(TIMELINE, timestamp=np.datetime64(int(stamp_ns), "ns"))
         self.stream.log(entity, archetype, static=static)
-        self.counters[f"logged:{entity}"] += 1
+        key = f"logged:{entity}"
+        if key in self.counters or len(self.counters) < MAX_COUNTED_ENTITIES:
+            self.counters[key] += 1
+        else:
+            self.counters["logged:other"] += 1
 
     def log_skeleton(self, frame: Any) -> None:
         """Joints coloured by tracking state, and bones, of one SkeletonFrame-like body."""
@@ -146,6 +254,9 @@ class RerunLogger:
         if len(names) != len(positions) or len(states) != len(positions):
             raise RenderError(f"skeleton has {len(names)} names, {len(positions)} positions, {len(states)} states")
         base = f"world/skeleton/body_{int(frame.body_id)}"
+        if not self._track_body(base, int(frame.stamp_ns)):
+            self.counters["bodies_over_limit"] += 1
+            return
         if self._joint_names.get(base) != names:  # labels and radii only when the joint set changes
             self._joint_names[base] = names
             joints = rr.Points3D.from_fields(positions=positions, colors=TRACKING_COLOURS[states], radii=0.02,
@@ -157,6 +268,24 @@ class RerunLogger:
         bones = [positions[[index[a], index[b]]] for a, b in BONES if a in index and b in index]
         if bones:
             self._log(frame.stamp_ns, f"{base}/bones", rr.LineStrips3D(bones, radii=0.008, colors=[180, 180, 190]))
+
+    def _track_body(self, base: str, stamp_ns: int) -> bool:
+        """Note the body seen now; clear bodies unseen for body_timeout_s; False if too many are in view."""
+        timeout_ns = int(self.options.body_timeout_s * 1e9)
+        for old, seen in list(self._bodies.items()):
+            if old != base and (stamp_ns - seen > timeout_ns or seen - stamp_ns > timeout_ns):
+                self._forget_body(old, stamp_ns)
+        if base not in self._bodies and len(self._bodies) >= MAX_BODIES:
+            return False
+        self._bodies[base] = stamp_ns
+        self._bodies.move_to_end(base)
+        return True
+
+    def _forget_body(self, base: str, stamp_ns: int) -> None:
+        del self._bodies[base]
+        self._joint_names.pop(base, None)
+        self._log(stamp_ns, base, rr.Clear(recursive=True))
+        self.counters["bodies_cleared"] += 1
 
     def log_wands(self, stamp_ns: int, left: WandLike, right: WandLike, wire: np.ndarray | None = None) -> None:
         """Both wands now, and the raw and smoothed hand paths as line strips (paper Fig. 4/10)."""
@@ -218,7 +347,13 @@ class RerunLogger:
             if not np.isfinite(number):
                 self.counters["diagnostic_not_finite"] += 1
                 continue
-            self._log(stamp_ns, f"diagnostics/{name.strip('/')}", rr.Scalars(number))
+            entity = f"diagnostics/{name.strip('/')}"
+            if entity not in self._series:
+                if len(self._series) >= MAX_DIAGNOSTIC_SERIES:
+                    self.counters["diagnostic_series_over_limit"] += 1
+                    continue
+                self._series.add(entity)
+            self._log(stamp_ns, entity, rr.Scalars(number))
 
     def log_snapshot(self, stamp_ns: int, snapshot: Any) -> None:
         """Film, droplets and the film's own figures (solution level, volumes) of one snapshot."""

@@ -2,7 +2,8 @@
 # Format: docs/film.md. Table 2 keys (w_E, w_e, lambda_air, lambda_thi, sticky, lambda_col) are range-checked.
 name: default
 description: 'Museum demo: two-wand rope loop, ~3k particles, every paper effect on.'
-tool: {kind: two_wand, particles: 3000, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03}
+tool: {kind: two_wand, particles: 3000, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03,
+  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0, refill_rate: 0.05}   # refills: docs/film.md
 input: {source: blow_and_close, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md

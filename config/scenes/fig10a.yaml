@@ -4,7 +4,8 @@ name: fig10a
 figure: 10a
 description: 'Straight strokes with few redirections: the bubble grows straight (Table
   1: 9452 particles).'
-tool: {kind: two_wand, particles: 9452, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03}
+tool: {kind: two_wand, particles: 9452, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03,
+  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0}
 input: {source: straight, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md
