@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 help:
 	@echo "make demo   - set up if needed, run bubble_demo on the default scene (writes out/demo.rrd)"
 	@echo "make test   - set up if needed, run the whole test suite"
-	@echo "make bench  - print the film and input benchmarks"
+	@echo "make bench  - print the film, input and scene-survey benchmarks"
 	@echo "make bags   - regenerate the recordings in bags/"
 	@echo "make render - render PNG pictures of the paper scenes into docs/img/"
 
@@ -28,6 +28,7 @@ bench: setup
 	$(PY) -m pip install --quiet -r requirements-bench.txt
 	$(VENV)/bin/bench_film
 	$(VENV)/bin/bench_input
+	$(VENV)/bin/bubble_scene_survey
 
 bags: setup
 	$(VENV)/bin/bubble_make_bags

@@ -28,6 +28,7 @@ CONSOLE_SCRIPTS = [
     "bench_flood = bubble_ros.apps.bench_flood:main",
     "bubble_installation = bubble_ros.apps.installation:main",
     "bench_restart = bubble_ros.apps.bench_restart:main",
+    "bubble_scene_survey = bubble_ros.apps.scene_survey:main",
 ]
 
 setup(

@@ -63,6 +63,18 @@ def flatten(config: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def flatten_mapping(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested mappings as flat `a.b` names -> values, as ROS names them (`bodies: {timeout_s: 1}` ->
+    `bodies.timeout_s`); the inverse of nest."""
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            out.update(flatten_mapping(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 def nest(flat: Mapping[str, Any]) -> dict[str, Any]:
     """`a.b: v` names -> nested mappings {a: {b: v}}."""
     out: dict[str, Any] = {}

@@ -58,6 +58,7 @@ installation:
         source: synthetic
         gesture: blow_and_close
         loop: true
+        match_settle_s: 0.0      # a looping stand-in loses nothing that matters: a restart publishes at once
         # source: markers          # an Azure Kinect ROS driver publishing body tracking on markers_topic
         # markers_topic: /body_tracking_data
     bag_recorder:

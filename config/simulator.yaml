@@ -11,3 +11,5 @@ simulator:
     film_lost_s: 5.0             # no film this long while stepping: diagnostics WARN
     min_real_time_factor: 0.9    # simulated/wall seconds below this while behind the input: WARN
     frame_budget_s: 0.05         # most stepping per wand message when behind (rest jumped): meshes at ~20 Hz
+    warm_up: true                # load every film kernel (burst, droplets, pinch-off) before the first wand
+    topology_period_s: 2.0       # the current topology again this often, so a reader that lost it heals

@@ -10,6 +10,7 @@ skeleton_publisher:
     second_visitor: false
     speed: 1.0
     wait_for_subscribers_s: 3.0  # start a script or bag once someone listens (or after this long)
+    match_settle_s: 0.5          # ... and has had this long to take samples
     exit_when_done: true
     bag_path: ""
     bag_topic: /bubble/skeleton

@@ -58,10 +58,10 @@ def state_for(model: Model, x: np.ndarray, thickness: float | np.ndarray = 1e-6,
 
 
 def barycentric_areas(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """A third of each incident triangle's area per vertex (independent of core.geometry's Voronoi areas)."""
     a = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1)
     out = np.zeros(x.shape[0])
-    for k in range(3):
-        np.add.at(out, tri[:, k], a / 3.0)
+    np.add.at(out, tri.ravel(), np.repeat(a / 3.0, 3))
     return out
 
 

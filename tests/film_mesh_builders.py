@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
+from _effect_meshes import barycentric_areas  # one copy; the kernel tests import it from here too
 from bubble_ros.core.integrate import advance_frame, symplectic_euler
 from bubble_ros.core.model import Control, FilmState, Model, State
 
@@ -83,43 +84,6 @@ def sliver_film(seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     x, tri = delaunay_film(p)
     border = np.nonzero((np.abs(p) >= size / 2 * (1 - 1e-9)).any(axis=1))[0].astype(np.int32)
     return x, tri, border
-
-
-def icosphere(level: int = 3, radius: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-    """Subdivided icosahedron on a sphere, outward-oriented triangles."""
-    t = (1 + 5 ** 0.5) / 2
-    v = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
-         (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
-    f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
-         (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11),
-         (6, 2, 10), (8, 6, 7), (9, 8, 1)]
-    verts = [np.array(p, dtype=np.float64) / np.linalg.norm(p) for p in v]
-    faces = list(f)
-    for _ in range(level):
-        cache: dict[tuple[int, int], int] = {}
-
-        def mid(a: int, b: int) -> int:
-            key = (min(a, b), max(a, b))
-            if key not in cache:
-                m = verts[a] + verts[b]
-                verts.append(m / np.linalg.norm(m))
-                cache[key] = len(verts) - 1
-            return cache[key]
-
-        new = []
-        for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            new += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
-        faces = new
-    return np.array(verts) * radius, np.array(faces, dtype=np.int32)
-
-
-def barycentric_areas(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """A third of each incident triangle's area per vertex."""
-    a = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1)
-    out = np.zeros(x.shape[0])
-    np.add.at(out, tri.ravel(), np.repeat(a / 3.0, 3))
-    return out
 
 
 def make_model(x: np.ndarray, tri: np.ndarray, kinematic: np.ndarray, thickness: float = 1e-6,

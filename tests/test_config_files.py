@@ -1,7 +1,7 @@
 """The shipped params files are exactly the typed configs' fields (no stale or missing keys)."""
 from __future__ import annotations
 
-from bubble_ros.config import build_config, flatten, nest, read_ros_params
+from bubble_ros.config import build_config, flatten, flatten_mapping, nest, read_ros_params
 from bubble_ros.input.bodies import BodySelectorConfig
 from bubble_ros.input.stabilizer import StabilizerConfig
 from bubble_ros.paths import data_path
@@ -10,18 +10,8 @@ NODE_ONLY = {"frame_id", "hold_after_s", "hold_rate_hz", "diagnostics_period_s",
              "no_visitor_s"}
 
 
-def _flat(mapping, prefix=""):
-    out = {}
-    for key, value in mapping.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[prefix + key] = value
-    return out
-
-
 def test_stabilizer_yaml_lists_every_config_field_with_its_default():
-    values = _flat(read_ros_params(data_path("config", "stabilizer.yaml"), "stabilizer"))
+    values = flatten_mapping(read_ros_params(data_path("config", "stabilizer.yaml"), "stabilizer"))
     expected = flatten(StabilizerConfig())
     expected.update({f"bodies.{k}": v for k, v in flatten(BodySelectorConfig()).items()})
     got = {k: v for k, v in values.items() if k not in NODE_ONLY}

@@ -7,7 +7,9 @@ from scipy.special import j0
 
 from bubble_ros.core.effects import area_tension, surface_tension as st
 from bubble_ros.core.integrate import substep_plan, symplectic_euler
-from film_mesh_builders import one_numba_thread, RHO_WATER, disc_film, icosphere, make_model, make_state  # noqa: F401 (one_numba_thread is an autouse fixture)
+from _effect_meshes import icosphere
+from film_mesh_builders import (  # noqa: F401 (one_numba_thread is an autouse fixture)
+    RHO_WATER, disc_film, make_model, make_state, one_numba_thread)
 
 GAMMA = 0.03
 THICKNESS = 1e-6
@@ -115,7 +117,7 @@ def pressure_forces(x, tri, dp):
 
 def young_laplace_residuals(radius: float, level: int, dp: float) -> tuple[float, np.ndarray]:
     """(net radial force / total radial tension, per-vertex radial force / its radial tension)."""
-    x, tri = icosphere(level=level, radius=radius)
+    x, tri = icosphere(subdivisions=level, radius=radius)
     model = make_model(x, tri, np.zeros(0, dtype=np.int32))
     tension = np.zeros_like(x)
     area_tension.area_tension_forces(x, model.triangles, model.vt_ptr, model.vt_tri, GAMMA, tension)

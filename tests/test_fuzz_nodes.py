@@ -36,6 +36,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from bubble_ros.nodes import qos  # noqa: E402
+from bubble_ros.nodes.runner import spin_until  # noqa: E402
 from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, WandPair  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -573,14 +574,39 @@ def test_simulator_parses_10k_malformed_wand_pairs(ros_domain, monkeypatch, tmp_
     with built(SimulatorNode, ros_domain, scene=str(scene), max_catchup_frames=2, diagnostics_every=25) as node:
         capture = Capture(node)
         taken = deliver(node, fuzz, two_phase(lambda: fuzz.wand_pair(0.03), qos.WANDS, fuzz))
+        fuzzed = (f"sent {dict(capture.sent)}, driver {node.driver.counters}, malformed {node.malformed}, "
+                  f"failures {node.failures}, {node.driver.simulation.snapshot().positions.shape[0]} particles")
+        # The fuzz may end with no film (burst, tool dry): a visitor dipping and presenting the wands gets one.
+        for wand_pair in _dip_and_present(node):
+            node.on_wands(wand_pair, None)
         particles = int(node.driver.simulation.snapshot().positions.shape[0])
-        state = (f"sent {dict(capture.sent)}, driver {node.driver.counters}, malformed {node.malformed}, "
-                 f"failures {node.failures}, {particles} particles")
+        films = len(node.driver.simulation.snapshot().film_states)
     _assert_clean("simulator", capture, taken, [qos.WANDS])
-    assert counting.calls["msg_to_control"] >= N_PER_TOPIC, state
-    assert capture.sent[qos.FILM_MESH] > 50, f"the valid wand pairs stepped too little film: {state}"
+    assert counting.calls["msg_to_control"] >= N_PER_TOPIC, fuzzed
+    assert capture.sent[qos.FILM_MESH] > 50, f"the valid wand pairs stepped too little film: {fuzzed}"
     assert capture.sent[qos.DIAGNOSTICS] > 0
-    assert particles > 0, "the fuzz emptied the film"
+    assert particles > 0 and films > 0, f"no film formed after the fuzz ({fuzzed}; then {particles} particles)"
+
+
+def _dip_and_present(node, dip_frames: int = 50, present_frames: int = 200):
+    """Valid wand pairs a frame apart: wands dipped below refill_z, then raised and held apart. Stamped
+    from well before both the node clock and the last accepted stamp (a re-synchronisation), so the whole
+    sequence stays inside the window's future margin."""
+    from bubble_ros_msgs.msg import WandPair
+
+    now_ns = node.get_clock().now().nanoseconds
+    last_ns = node.driver.window.last_ns if node.driver.window.last_ns is not None else now_ns
+    frame_ns = node.driver.frame_ns
+    start_ns = min(now_ns, last_ns) - (dip_frames + present_frames + 25) * frame_ns
+    for k in range(dip_frames + present_frames):
+        msg = WandPair()
+        msg.header.stamp = conv.ns_to_stamp(start_ns + k * frame_ns)
+        z = 0.3 + min(max(k - dip_frames, 0) / 25.0, 1.0)  # dipped, then raised to 1.3 m at 2 m/s
+        for wand, y in ((msg.left, -0.3), (msg.right, 0.3)):
+            wand.pose.position.x, wand.pose.position.y, wand.pose.position.z = -0.35, y, z
+            wand.pose.orientation.w = 1.0
+            wand.tracked = True
+        yield msg
 
 
 def test_visualizer_parses_10k_malformed_messages_per_topic(ros_domain, monkeypatch, tmp_path):
@@ -621,7 +647,8 @@ def test_visualizer_parses_10k_malformed_messages_per_topic(ros_domain, monkeypa
         assert counting.calls[name] >= N_PER_TOPIC, (name, counting.calls)
     assert counting.calls["mesh_msgs_to_view"] >= N_PER_TOPIC // 2, counting.calls
     entities = Counter(e.split("/")[1] if "/" in e else e for e in logged)
-    assert entities["film"] > 50 and entities["wands"] > 1000 and entities["skeleton"] > 500, entities
+    skeletons = sum("/skeleton/" in e for e in logged)  # under world/camera (the skeleton is in camera coordinates)
+    assert entities["film"] > 50 and entities["wands"] > 1000 and skeletons > 500, entities
     assert (tmp_path / "fuzz.rrd").stat().st_size > 10_000
 
 
@@ -703,10 +730,7 @@ def test_transport_fuzz_leaves_stabilizer_and_simulator_publishing(node_procs, r
     wand_pub = node.create_publisher(WandPair, qos.WANDS, qos.WANDS_QOS)
 
     def spin(seconds: float, predicate=lambda: False) -> bool:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline and not predicate():
-            executor.spin_once(timeout_sec=0.01)
-        return predicate()
+        return spin_until(executor, predicate, seconds, step_s=0.01)
 
     try:
         assert spin(120, lambda: node.count_publishers(qos.FILM_TOPOLOGY) > 0 and skel_pub.get_subscription_count() > 0

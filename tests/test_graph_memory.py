@@ -55,7 +55,7 @@ def _fingerprints(paths: list[Path]) -> dict[Path, tuple[int, str]]:
 def test_rotation_keeps_the_last_files_each_one_complete(tmp_path):
     base = tmp_path / "rec" / "bubble.rrd"
     options = RerunOptions(rrd_path=base, naming=RrdNaming.SESSION, write_footer=False, film_interval_s=0.0,
-                           rotation=Rotation(rotate_mb=0.03, keep_files=3, size_check_s=0.0))
+                           rotation=Rotation(rotate_mb=0.3, keep_files=3, size_check_s=0.0))  # > the blueprint
     logger = RerunLogger(options)
     frames = _feed_until_rotations(logger, 5)
     logger.close()
@@ -66,13 +66,13 @@ def test_rotation_keeps_the_last_files_each_one_complete(tmp_path):
     assert base.is_symlink() and base.resolve() == files[-1].resolve()
     for file in files[:-1]:  # each file stands alone: triangles and joint labels again after a rotation
         assert rrd_component_rows(file, "world/film", "triangle_indices") >= 1, file
-        assert rrd_component_rows(file, "world/skeleton/body_1/joints", "labels") >= 1, file
+        assert rrd_component_rows(file, "world/camera/skeleton/tracked/body_1/joints", "labels") >= 1, file
 
 
 def test_a_restart_never_overwrites_a_recording(tmp_path):
     base = tmp_path / "rec" / "bubble.rrd"
     options = RerunOptions(rrd_path=base, naming=RrdNaming.SESSION, write_footer=False, film_interval_s=0.0,
-                           rotation=Rotation(rotate_mb=0.03, size_check_s=0.0))
+                           rotation=Rotation(rotate_mb=0.3, size_check_s=0.0))
     first = RerunLogger(options)
     _feed_until_rotations(first, 2)
     first.close()
@@ -133,7 +133,7 @@ def test_visualizer_restarts_into_new_files_and_reports_its_health(ros_domain, t
     from bubble_ros.io import messages as conv
     from bubble_ros.nodes.health import Level
     from bubble_ros.nodes.visualizer import VisualizerNode
-    from bubble_ros_msgs.msg import FilmMesh
+    from bubble_ros_msgs.msg import Skeleton
 
     rrd = tmp_path / "out" / "bubble.rrd"
     context = rclpy.Context()
@@ -146,7 +146,7 @@ def test_visualizer_restarts_into_new_files_and_reports_its_health(ros_domain, t
             node.diag_pub.publish = reports.append
             if start == 0:
                 node.on_health()  # just started: OK
-                node.on_mesh(FilmMesh())  # no topology yet: rejected
+                node.on_skeleton(Skeleton(joint_names=["head"]))  # arrays disagree: rejected
                 node.on_health()
                 node._last_mesh_s -= 60.0  # a minute without a mesh
                 node.on_health()

@@ -27,6 +27,7 @@ class Probe:
 
         from bubble_ros.nodes import qos
         from bubble_ros_msgs.msg import FilmMesh, FilmTopology, WandPair
+        from diagnostic_msgs.msg import DiagnosticArray
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -37,16 +38,23 @@ class Probe:
         self.node.create_subscription(WandPair, qos.WANDS, self.wands.append, qos.WANDS_QOS)
         self.node.create_subscription(FilmMesh, qos.FILM_MESH, self.meshes.append, qos.MESH_QOS)
         self.node.create_subscription(FilmTopology, qos.FILM_TOPOLOGY, self.topologies.append, qos.LATCHED_QOS)
+        self.diagnostics: list = []
+        self.node.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, self.diagnostics.append, qos.DIAGNOSTICS_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
     def spin_until(self, predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-            if predicate():
-                return True
-        return bool(predicate())
+        from bubble_ros.nodes.runner import spin_until
+
+        return spin_until(self.executor, predicate, timeout)
+
+    def stabilizer_wand_subscribers(self) -> int:
+        """Matched subscribers of the stabilizer's wand publisher, from its newest diagnostics (0 before any)."""
+        for msg in reversed(self.diagnostics):
+            values = conv.diagnostics_values(msg).get("bubble_ros/stabilizer")
+            if values is not None and "wand_subscribers" in values:
+                return int(values["wand_subscribers"])
+        return 0
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -93,6 +101,8 @@ def test_bag_drives_the_four_process_graph(node_procs, probe, tmp_path):
     # The simulator compiles its kernels (numba cache) on first start: wait until it subscribes.
     assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
     assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 2, 60), stab.log() + viz.log()
+    # Wands matched to the probe, the simulator and the visualizer before the first skeleton.
+    assert probe.spin_until(lambda: probe.stabilizer_wand_subscribers() >= 3, 60), stab.log() + sim.log() + viz.log()
     skel = node_procs("skeleton_publisher", source="bag", bag_path=str(BAG))
     assert probe.spin_until(lambda: skel.proc.poll() is not None, 120) and skel.proc.returncode == 0, skel.log()
     # The simulator may lag on a loaded machine: wait until it has stepped up to the last wand stamp.
@@ -183,6 +193,8 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
                           hold_after_s=60.0)
         assert probe.spin_until(lambda: probe.node.count_publishers("/bubble/film/topology") > 0, 120), sim.log()
         assert probe.spin_until(lambda: probe.node.count_subscribers("/bubble/skeleton") >= 1, 60), stab.log()
+        # The stabilizer's wand publisher matched both the probe and the simulator: no early wand is lost.
+        assert probe.spin_until(lambda: probe.stabilizer_wand_subscribers() >= 2, 60), stab.log() + sim.log()
         probe.wands.clear()
         probe.meshes.clear()
         skel = node_procs("skeleton_publisher", source="bag", bag_path=str(bag), speed=0.5)

@@ -15,6 +15,7 @@ from conftest import BIN, REPO
 from test_graph_processes import Probe, _light_default_scene
 
 from bubble_ros.apps.installation_config import BackoffConfig, InstallationError, load_config, parse_config
+from bubble_ros.apps.processes import stop_process
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 START_TIMEOUT_S = 300.0   # the first start of a simulator may compile its numba kernels
@@ -75,15 +76,9 @@ class Installation:
         return self.status().get(node, {}).get("state") == "running"
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 60.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        returncode = stop_process(self.proc, timeout, sig)
         self._out.close()
-        return self.proc.returncode
+        return returncode
 
 
 @pytest.fixture
@@ -362,3 +357,15 @@ def test_standby_reads_the_parameters_its_node_will_get(tmp_path):
     argv = ["--ros-args", "--params-file", str(params_file), "-p", "scene:=default", "-p", "lossless:=true"]
     assert ros_params(argv, "simulator") == {"scene": "default", "threads": 1, "nested.a": 2, "lossless": True}
     assert ros_params(["--ros-args", "--params-file", str(params_file)], "stabilizer") == {}
+
+
+def test_standby_parses_back_the_parameters_the_supervisor_passes():
+    """The supervisor's `-p` arguments for nested, bool, list and text params, read back by the standby."""
+    from bubble_ros.nodes.standby import ros_params
+
+    params = {"max_rate_hz": 60.0, "bodies": {"timeout_s": 1.5, "pick": {"nearest": True}}, "rest": [0.1, -0.2],
+              "method": "one_euro"}
+    config = parse_config({"working_directory": str(REPO), "nodes": {"stabilizer": {"params": params}}})
+    argv = config.command(config.enabled[0])[1:]
+    assert ros_params(argv, "stabilizer") == {"max_rate_hz": 60.0, "bodies.timeout_s": 1.5,
+                                              "bodies.pick.nearest": True, "rest": [0.1, -0.2], "method": "one_euro"}

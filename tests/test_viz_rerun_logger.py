@@ -45,15 +45,15 @@ def test_short_recording_holds_every_stream(tmp_path):
     assert path.stat().st_size > 10_000
     entities = {chunk.entity_path.strip("/") for chunk in RrdReader(str(path)).stream()}
     for expected in ("world/film", "world/wire", "world/droplets", "world/wands/left", "world/wands/right",
-                     "world/skeleton/body_7/joints", "world/skeleton/body_7/bones",
+                     "world/camera/skeleton/tracked/body_7/joints", "world/camera/skeleton/tracked/body_7/bones",
                      "world/trajectories/left/raw", "world/trajectories/right/smoothed",
                      "diagnostics/timing/surface_tension_s", "diagnostics/particles", "diagnostics/film/solution_level"):
         assert expected in entities, expected
     # one timeline, from the message stamps
     assert logged_stamps(path, "world/film") == [T0 + k * FRAME_NS for k in range(5)]
     assert rrd_component_rows(path, "world/trajectories/left/raw", "strips") == 5
-    assert rrd_component_rows(path, "world/skeleton/body_7/joints", "positions") == 5
-    assert rrd_component_rows(path, "world/skeleton/body_7/joints", "labels") == 1  # names once, not per frame
+    assert rrd_component_rows(path, "world/camera/skeleton/tracked/body_7/joints", "positions") == 5
+    assert rrd_component_rows(path, "world/camera/skeleton/tracked/body_7/joints", "labels") == 1  # names once
 
 
 def test_triangles_only_when_topology_generation_changes(tmp_path):

@@ -703,7 +703,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="fewer, shorter repeats (noisy)")
     ap.add_argument("--repeats", type=int, default=None, help="interleaved repeats per size (default 9, quick 3)")
     ap.add_argument("--scene-frames", type=int, default=None, help="frames per scene (default 25, quick 5)")
-    ap.add_argument("--sections", default="sizes,effects,scenes", help="which tables to print")
+    ap.add_argument("--sections", default="sizes,effects",
+                    help="which tables to print (sizes,effects; 'scenes' too on request: bubble_scene_survey "
+                         "is the scene benchmark)")
     ap.add_argument("--scenes", default="", help="comma-separated scene names (default: all shipped)")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
     ap.add_argument("--write-doc", action="store_true", help="replace the generated block of docs/speed.md")
@@ -745,10 +747,10 @@ def main(argv: list[str] | None = None) -> None:
         write_doc([f"`{cmd}`", "", *lines], args.doc_block)
 
 
-def write_doc(lines: list[str], block: str = "") -> None:
-    """Replace the block between this block's markers in docs/speed.md (appended if missing)."""
+def write_doc(lines: list[str], block: str = "", tool: str = "bench_film") -> None:
+    """Replace the block between this tool's (and block's) markers in docs/speed.md (appended if missing)."""
     tag = f":{block}" if block else ""
-    begin, end = f"<!-- bench_film{tag}:begin -->", f"<!-- bench_film{tag}:end -->"
+    begin, end = f"<!-- {tool}{tag}:begin -->", f"<!-- {tool}{tag}:end -->"
     path = Path(__file__).resolve().parents[2] / "docs" / "speed.md"
     text = path.read_text() if path.exists() else "# Speed\n"
     if begin not in text:

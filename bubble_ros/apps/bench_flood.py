@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -20,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from bubble_ros.apps.processes import NodeProcess
+
 NS_PER_S = 1_000_000_000
 # Diagnostics values printed after the table.
 _SHOWN = ("real_time_factor", "callback_s", "frames_stepped", "particles", "substeps", "coalesced", "skeletons",
           "published")
-BIN = Path(sys.executable).parent
 
 
 @dataclass
@@ -145,12 +144,9 @@ class Flooder:
             self.executor.spin_once(timeout_sec=min(0.005, 1.0 / rate_hz) if rate_hz > 0 else 0.005)
 
     def spin_until(self, predicate, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-            if predicate():
-                return True
-        return bool(predicate())
+        from bubble_ros.nodes.runner import spin_until
+
+        return spin_until(self.executor, predicate, timeout)
 
     def latest(self, name: str) -> dict[str, str]:
         """The newest diagnostics values of status `name` ({} before any)."""
@@ -221,28 +217,10 @@ def light_scene(particles: int, directory: Path) -> Path:
     return path
 
 
-class _Proc:
-    """One node executable in its own process, in `domain`, logging to a file."""
-
-    def __init__(self, exe: str, params: dict, domain: int, log_dir: Path) -> None:
-        cmd = [str(BIN / exe), "--ros-args"]
-        for key, value in params.items():
-            cmd += ["-p", f"{key}:={str(value).lower() if isinstance(value, bool) else value}"]
-        self.log_path = log_dir / f"{exe}.log"
-        self._log = open(self.log_path, "w")
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
-        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT)
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._log.close()
-        return self.proc.returncode
+def _start(exe: str, params: dict, domain: int, log_dir: Path) -> NodeProcess:
+    proc = NodeProcess(exe, params, domain, log_dir / f"{exe}.log")
+    proc.start()
+    return proc
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -267,8 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_flood_") as tmp:
         tmp_dir = Path(tmp)
         scene = args.scene or str(light_scene(args.particles, tmp_dir))
-        procs = [_Proc("simulator", {"scene": scene, "lossless": args.lossless}, domain, tmp_dir),
-                 _Proc("stabilizer", {"max_rate_hz": args.max_rate_hz}, domain, tmp_dir)]
+        procs = [_start("simulator", {"scene": scene, "lossless": args.lossless}, domain, tmp_dir),
+                 _start("stabilizer", {"max_rate_hz": args.max_rate_hz}, domain, tmp_dir)]
         flooder = Flooder(domain)
         try:
             ready = flooder.spin_until(lambda: flooder.node.count_publishers("/bubble/film/mesh") > 0
@@ -276,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
                                        and flooder.node.count_publishers("/bubble/wands") > 0, 180)
             if not ready:
                 for p in procs:
-                    print(p.log_path.read_text(), file=sys.stderr)
+                    print(p.log(), file=sys.stderr)
                 print("bench_flood: the nodes did not come up", file=sys.stderr)
                 return 1
             # Warm-up: the film's first frames load its kernels (seconds on a loaded machine); not measured.

@@ -32,6 +32,7 @@ from pathlib import Path
 import yaml
 
 from bubble_ros.apps.installation_config import InstallationConfig, NodeConfig, load_config
+from bubble_ros.apps.processes import stop_process, wait_or_kill
 from bubble_ros.paths import data_path
 
 NODES = ("skeleton_publisher", "stabilizer", "simulator", "visualizer")
@@ -124,12 +125,9 @@ class Probe:
             self.seen.shown.append((time.monotonic(), info["source_timestamp"], int(float(values.get("meshes", 0)))))
 
     def spin_until(self, predicate, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.005)
-            if predicate():
-                return True
-        return bool(predicate())
+        from bubble_ros.nodes.runner import spin_until
+
+        return spin_until(self.executor, predicate, timeout_s, step_s=0.005)
 
     def drop_mesh_publisher(self) -> None:
         self.node.destroy_publisher(self.mesh_publisher)
@@ -226,11 +224,7 @@ class ColdGraph:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
         for proc in self.procs.values():
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            wait_or_kill(proc, 10.0)
 
     def log_tail(self, name: str) -> str:
         return (self.log_dir / f"{name}.log").read_text(errors="replace")[-2000:]
@@ -281,13 +275,8 @@ class SupervisedGraph(ColdGraph):
         return probe.spin_until(ready, TIMEOUT_S + self.config.standby_delay_s)
 
     def stop(self) -> None:
-        if self.supervisor is not None and self.supervisor.poll() is None:
-            self.supervisor.send_signal(signal.SIGINT)
-            try:
-                self.supervisor.wait(30)
-            except subprocess.TimeoutExpired:
-                self.supervisor.kill()
-                self.supervisor.wait()
+        if self.supervisor is not None:
+            stop_process(self.supervisor, 30.0)
             self._out.close()
 
 
@@ -360,6 +349,9 @@ def _fmt(values: list[float | None]) -> str:
     return text
 
 
+STABLE_AFTER_S = 1.0  # the bench's supervisor forgets earlier restarts after this long (the shipped file: 30 s)
+
+
 def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -371,6 +363,10 @@ def _bench_config(path: str, scene: str | None, work: Path, domain: int) -> tupl
     inst["log_dir"] = str(work / "log")
     inst.setdefault("working_directory", os.getcwd())
     inst["environment"] = dict(inst.get("environment") or {}, ROS_DOMAIN_ID=str(domain))
+    # Each repeat times a crash after a good run (the first backoff step), not a crash loop: the repeats come
+    # a few seconds apart, which the supervisor would otherwise meet with doubling delays.
+    restart = inst["restart"] = dict(inst.get("restart") or {})
+    restart["stable_after_s"] = min(float(restart.get("stable_after_s", STABLE_AFTER_S)), STABLE_AFTER_S)
     for name, spec in list(inst["nodes"].items()):
         spec = inst["nodes"][name] = dict(spec or {})
         params = spec["params"] = dict(spec.get("params") or {})

@@ -22,9 +22,11 @@ from bubble_ros.input.bodies import BodySelector, BodySelectorConfig
 from bubble_ros.input.errors import InputError
 from bubble_ros.input.stabilizer import StabilizerConfig, WandStabilizer
 from bubble_ros.io import messages as conv
+from bubble_ros.io.bag_needs import ExitCode, Need, fail, lacking
 from bubble_ros.io.bags import BagReader, BagWriter, canonical_cdr
 from bubble_ros.io.errors import BagError
 from bubble_ros.nodes import qos
+from bubble_ros.nodes.bag_recorder import TOPIC_QOS
 from bubble_ros.paths import data_path
 from bubble_ros_msgs.msg import Skeleton, WandPair
 
@@ -107,14 +109,16 @@ def replay(args: argparse.Namespace) -> int:
 
     source = Path(args.bag)
     output = Path(args.output) if args.output else REPO / "out" / f"{source.stem}_replay"
+    reader = BagReader(source, expected_types={args.topic: "bubble_ros_msgs/msg/Skeleton"})
+    missing = lacking(reader, Need.SKELETONS, args.topic)  # checked before anything is written
+    if missing:
+        return fail(missing, ExitCode.LACKS)
     if output.exists():
         if not args.overwrite:
-            print(f"error: {output} exists (use --overwrite)", file=sys.stderr)
-            return 2
+            return fail(f"{output} exists (use --overwrite)")
         import shutil
         shutil.rmtree(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    reader = BagReader(source, expected_types={args.topic: "bubble_ros_msgs/msg/Skeleton"})
     skeletons = [m for m in reader if m.topic == args.topic]  # BagError if a torn bag gives nothing
     torn = f" ({reader.truncation()})" if reader.truncated else ""
     if not skeletons:
@@ -131,8 +135,8 @@ def replay(args: argparse.Namespace) -> int:
         logger = RerunLogger(RerunOptions(rrd_path=Path(args.rrd)))
     started = time.perf_counter()
     with BagWriter(output) as writer:
-        for topic, msgtype in OUTPUT_TYPES.items():
-            writer.add_topic(topic, msgtype)
+        for topic, msgtype in OUTPUT_TYPES.items():  # offered as the live stabilizer and simulator offer them
+            writer.add_topic(topic, msgtype, [qos.bag_qos(TOPIC_QOS[topic])])
         for message in tqdm(skeletons, unit="skeleton", disable=args.no_progress, file=sys.stderr):
             for topic, stamp, data in pipeline.feed(message.data):
                 writer.write(topic, stamp, canonical_cdr(data, OUTPUT_TYPES[topic]))
@@ -155,9 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         return replay(args)
-    except (BagError, FilmError, InputError, ConfigError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except (BagError, FilmError, InputError, ConfigError, OSError) as exc:
+        return fail(str(exc))
 
 
 if __name__ == "__main__":

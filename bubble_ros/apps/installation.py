@@ -37,6 +37,7 @@ from typing import Callable, IO
 
 from bubble_ros.apps.installation_config import (InstallationConfig, InstallationError, NodeConfig, RestartPolicy,
                                                  load_config)
+from bubble_ros.apps.processes import wait_or_kill
 from bubble_ros.nodes.standby import ENV as STANDBY_ENV, START as STANDBY_START
 
 LOG = logging.getLogger("bubble_installation")
@@ -370,11 +371,7 @@ class Supervisor:
             LOG.info(f"{child.node.name} stopped ({describe_exit(child.proc.returncode)})")
         for child in self.children:
             if child.standby is not None:
-                try:
-                    child.standby.wait(max(0.1, deadline - self.clock()))
-                except subprocess.TimeoutExpired:
-                    child.standby.kill()
-                    child.standby.wait()
+                wait_or_kill(child.standby, max(0.1, deadline - self.clock()))
                 child.standby = None
         for child in self.children:
             child.state = ChildState.STOPPED

@@ -16,6 +16,9 @@ from typing import Any, Mapping
 
 import yaml
 
+from bubble_ros.apps.processes import node_command
+from bubble_ros.config import flatten_mapping
+
 
 class InstallationError(Exception):
     """The installation config is wrong (the message names the key), or a child cannot be started."""
@@ -129,12 +132,8 @@ class InstallationConfig:
 
     def command(self, node: NodeConfig) -> list[str]:
         """The argv of one child."""
-        cmd = [str(self.resolve_executable(node)), *node.args, "--ros-args"]
-        for params_file in node.params_file:
-            cmd += ["--params-file", str(self.resolve(params_file))]
-        for key, value in _flatten(node.params).items():
-            cmd += ["-p", f"{key}:={_ros_value(value)}"]
-        return cmd
+        return node_command(self.resolve_executable(node), flatten_mapping(node.params),
+                            [self.resolve(params_file) for params_file in node.params_file], node.args)
 
     def resolve(self, path: str | Path) -> Path:
         p = Path(path).expanduser()
@@ -282,23 +281,3 @@ def _environment(key: str, value: Any) -> dict[str, str]:
             raise InstallationError(f"{key}.{name} = {text!r}: expected a string or a number")
         out[str(name)] = str(text).lower() if isinstance(text, bool) else str(text)
     return out
-
-
-def _flatten(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested parameter mappings -> dotted ROS names (`bodies: {timeout_s: 1}` -> `bodies.timeout_s`)."""
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        if isinstance(value, Mapping):
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
-def _ros_value(value: Any) -> str:
-    """A YAML value as `-p name:=value` text (ROS parses it as YAML again)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return yaml.safe_dump(list(value), default_flow_style=True).strip()
-    return str(value)

@@ -9,7 +9,9 @@ from rclpy.serialization import serialize_message
 
 from bubble_ros.input.synthetic import Gesture, SyntheticSource
 from bubble_ros.io import messages as conv
+from bubble_ros.io.bag_needs import fail
 from bubble_ros.io.bags import BagWriter, Compression
+from bubble_ros.io.errors import BagError
 from bubble_ros.nodes import qos
 
 REPO = Path(__file__).resolve().parents[2]
@@ -23,9 +25,10 @@ def write_gesture_bag(gesture: Gesture, path: Path, seed: int = 1, duration_s: f
         shutil.rmtree(path)
     count = 0
     source = SyntheticSource(gesture, seed=seed, duration_s=duration_s, second_visitor=second_visitor)
+    offered = [qos.bag_qos(qos.SKELETON_PUB_QOS)]  # what skeleton_publisher offers
     with BagWriter(path, compression=Compression.ZSTD) as writer:
-        writer.add_topic(qos.SKELETON, SKELETON_TYPE)
-        writer.add_topic(qos.SKELETON_TRUTH, SKELETON_TYPE)
+        writer.add_topic(qos.SKELETON, SKELETON_TYPE, offered)
+        writer.add_topic(qos.SKELETON_TRUTH, SKELETON_TYPE, offered)
         for sample in source:
             for frame in sample.noisy:
                 writer.write(qos.SKELETON, frame.stamp_ns, serialize_message(conv.skeleton_to_msg(frame, "camera")))
@@ -40,12 +43,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=str(REPO / "bags"), help="folder for the bags (default: bags/)")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
-    out = Path(args.out)
+    try:
+        return _write_all(Path(args.out), args.seed)
+    except (BagError, OSError) as exc:  # e.g. --out is a file or not writable
+        return fail(str(exc))
+
+
+def _write_all(out: Path, seed: int) -> int:
+    """Every gesture, then two visitors, into out/<name>/."""
     out.mkdir(parents=True, exist_ok=True)
     for gesture in Gesture:
-        n = write_gesture_bag(gesture, out / gesture.value, seed=args.seed)
+        n = write_gesture_bag(gesture, out / gesture.value, seed=seed)
         print(f"{gesture.value:24s} {n:5d} skeletons -> {out / gesture.value}")
-    n = write_gesture_bag(Gesture.STRAIGHT, out / "two_visitors", seed=args.seed, second_visitor=True)
+    n = write_gesture_bag(Gesture.STRAIGHT, out / "two_visitors", seed=seed, second_visitor=True)
     print(f"{'two_visitors':24s} {n:5d} skeletons -> {out / 'two_visitors'}")
     return 0
 

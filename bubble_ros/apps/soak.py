@@ -17,7 +17,6 @@ import math
 import os
 import signal
 import statistics
-import subprocess
 import sys
 import time
 from collections import Counter
@@ -29,9 +28,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from bubble_ros.apps.processes import NodeProcess
 from bubble_ros.paths import data_path
 
-BIN = Path(sys.executable).parent
 RATE_TOPICS = ("/bubble/wands", "/bubble/film/mesh", "/diagnostics")
 LEVELS = ("OK", "WARN", "ERROR", "STALE")
 
@@ -247,12 +246,9 @@ class Probe:
             self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
 
     def spin_until(self, predicate, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return bool(predicate())
+        from bubble_ros.nodes.runner import spin_until
+
+        return spin_until(self.executor, predicate, timeout_s)
 
     def close(self) -> None:
         import rclpy
@@ -264,46 +260,16 @@ class Probe:
 
 # --- processes --------------------------------------------------------------------------------------
 
-class NodeProcess:
-    """A console-script node in its own process, logging to <log_dir>/<name>.log (appended on restart)."""
+class SoakProcess(NodeProcess):
+    """A node of the soak, logging to <log_dir>/<role>.log (appended on restart and across runs); counts restarts."""
 
     def __init__(self, role: Role, params: dict[str, str], params_file: Path | None, domain: int,
                  log_dir: Path) -> None:
+        files = [params_file] if params_file is not None and params_file.is_file() else []
+        super().__init__(role.value, params, domain, log_dir / f"{role.value}.log", params_files=files, append=True)
         self.role = role
-        self.params = params
-        self.params_file = params_file
-        self.domain = domain
-        self.log_path = log_dir / f"{role.value}.log"
         self.restarts = 0
         self.exit_codes: list[int] = []
-        self.proc: subprocess.Popen | None = None
-
-    @property
-    def name(self) -> str:
-        return self.role.value
-
-    def command(self) -> list[str]:
-        exe = BIN / self.role.value
-        cmd = [str(exe if exe.exists() else self.role.value), "--ros-args"]
-        if self.params_file is not None and self.params_file.is_file():
-            cmd += ["--params-file", str(self.params_file)]
-        for key, value in self.params.items():
-            cmd += ["-p", f"{key}:={value}"]
-        return cmd
-
-    def start(self) -> None:
-        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1")
-        with open(self.log_path, "a") as log:
-            log.write(f"--- {datetime.now(timezone.utc).isoformat()} start: {' '.join(self.command())}\n")
-            log.flush()
-            self.proc = subprocess.Popen(self.command(), env=env, stdout=log, stderr=subprocess.STDOUT)
-
-    @property
-    def pid(self) -> int | None:
-        return self.proc.pid if self.proc is not None else None
-
-    def alive(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
 
     def restart_if_dead(self) -> bool:
         """Start again when the process exited; True when it did."""
@@ -315,22 +281,7 @@ class NodeProcess:
         return True
 
     def stop(self, timeout_s: float = 15.0) -> int | None:
-        if self.proc is None:
-            return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.proc.returncode
-
-    def log_tail(self, chars: int = 3000) -> str:
-        try:
-            return self.log_path.read_text()[-chars:]
-        except OSError:
-            return ""
+        return super().stop(timeout_s)
 
 
 # --- the soak ---------------------------------------------------------------------------------------
@@ -342,7 +293,7 @@ class Soak:
         self.config = config
         self.log_dir = Path(config.log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        self.procs: dict[Role, NodeProcess] = {}
+        self.procs: dict[Role, SoakProcess] = {}
         self.samples: list[Sample] = []
         self.probe: Probe | None = None
         self._t0: float | None = None
@@ -394,7 +345,7 @@ class Soak:
 
     def _spawn(self, role: Role, params: dict[str, str]) -> None:
         params_file = data_path("config", f"{role.value}.yaml")
-        proc = NodeProcess(role, params, params_file, self.config.domain, self.log_dir)
+        proc = SoakProcess(role, params, params_file, self.config.domain, self.log_dir)
         proc.start()
         self.procs[role] = proc
 
@@ -463,7 +414,7 @@ def _mb(kb: int | None) -> float | None:
     return None if kb is None else kb / 1024.0
 
 
-def summarise(config: SoakConfig, samples: list[Sample], procs: Iterable[NodeProcess], alive: dict[str, bool],
+def summarise(config: SoakConfig, samples: list[Sample], procs: Iterable[SoakProcess], alive: dict[str, bool],
               stop_codes: dict[str, int | None], diagnostics: dict[str, dict[str, int]], messages: dict[str, str],
               meshes: int, nonfinite_meshes: int) -> SoakSummary:
     """The figures of a run: RSS baseline (first sample at or after baseline_s) vs end, rates per window."""
@@ -537,8 +488,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="RSS growth is measured from the first sample at or after this (default: 60)")
     parser.add_argument("--log-dir", type=Path, default=None,
                         help="node logs, recording and scene copies (default: out/soak_<UTC time>)")
-    parser.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0),
-                        help="ROS domain id (default: $ROS_DOMAIN_ID or 0)")
+    default_domain = int(os.environ.get("ROS_DOMAIN_ID") or 100 + os.getpid() % 100)
+    parser.add_argument("--domain", type=int, default=default_domain,
+                        help="ROS domain id (default: $ROS_DOMAIN_ID, else one of 100-199 from the pid, so a "
+                             "graph running on this machine cannot feed the soak)")
     parser.add_argument("--record", action="store_true", help="also run bag_recorder")
     parser.add_argument("--no-restart", action="store_true", help="leave a process that exited dead")
     parser.add_argument("--json", default=None, help="also write the summary (and every sample) as JSON to this "

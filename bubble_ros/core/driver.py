@@ -3,13 +3,18 @@
 The first wand message fixes the time origin; each later one steps every whole frame that fits before
 its stamp, holding that message's Control (zero-order hold). So the same stamped input gives the same
 frames, live or from a bag. Stamps pass a bounded window (core/timeline.py): too far ahead of the node
-clock is rejected, a long jump back re-anchors the clock and the film goes on. Shared by the simulator
-node and bubble_replay.
+clock is rejected, a long jump back re-anchors the clock and the film goes on. A gap longer than the
+catch-up is jumped: counted as skipped frames when it is an ordinary gap (a slow frame, a short pause), as
+one clock jump when it is longer than the jump horizon (a bag's 1970 stamps followed by wall-clock ones, a
+long silence), so the figure stays a measure of the film falling behind. Shared by the simulator node and
+bubble_replay.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control
 from bubble_ros.core.simulation import FilmSnapshot, Simulation
 from bubble_ros.core.timeline import StampVerdict, StampWindow, StampWindowParams
@@ -24,10 +29,11 @@ class DriverCounters:
     messages: int = 0
     frames: int = 0
     rejected_backwards: int = 0
-    skipped_frames: int = 0
+    skipped_frames: int = 0    # frames jumped over in ordinary gaps (longer than the catch-up, within the horizon)
     rejected_future: int = 0   # further ahead of the node clock than the window's margin
     resyncs: int = 0           # jumps back past the reset gap: the clock re-anchored, the film went on
     duplicates: int = 0        # the stamp of the previous message again (no frame due)
+    clock_jumps: int = 0       # gaps past the jump horizon: the clock jumped, their frames are not counted
 
 
 @dataclass
@@ -45,12 +51,18 @@ class SimulationDriver:
     """Turns stamped Controls into whole simulation frames of `frame_dt` seconds."""
 
     def __init__(self, simulation: Simulation, max_catchup_frames: int = 25,
-                 stamps: StampWindowParams | None = None) -> None:
+                 stamps: StampWindowParams | None = None, jump_horizon_s: float | None = None) -> None:
+        """`jump_horizon_s`: a gap longer than this is a clock jump, not skipped frames (default: the stamp
+        window's future margin, the most a live stamp may lead the clock)."""
         self.simulation = simulation
         self.frame_ns = int(round(simulation.scene.frame_dt * NS_PER_S))
         self.max_catchup_frames = max_catchup_frames
         self.counters = DriverCounters()
         self.window = StampWindow(stamps)
+        horizon_s = self.window.params.future_margin_s if jump_horizon_s is None else float(jump_horizon_s)
+        if not (math.isfinite(horizon_s) and horizon_s > 0.0):
+            raise FilmError(f"jump_horizon_s must be a finite number > 0 seconds, got {jump_horizon_s!r}")
+        self.jump_horizon_ns = int(round(horizon_s * NS_PER_S))
         self._origin_ns: int | None = None
         self._frames_done = 0
         self._sent_generation: int | None = None
@@ -88,8 +100,12 @@ class SimulationDriver:
         if due <= 0:
             return None
         if due > self.max_catchup_frames:  # a long gap: jump the clock, do not stall the node
-            self.counters.skipped_frames += int(due - self.max_catchup_frames)
-            self._frames_done += int(due - self.max_catchup_frames)
+            jumped = int(due - self.max_catchup_frames)
+            if due * self.frame_ns > self.jump_horizon_ns:
+                self.counters.clock_jumps += 1
+            else:
+                self.counters.skipped_frames += jumped
+            self._frames_done += jumped
             due = self.max_catchup_frames
         timings: dict[str, float] = {}
         for _ in range(int(due)):

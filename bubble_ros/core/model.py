@@ -76,6 +76,9 @@ class State:
     film_age: np.ndarray           # (F,) float64 seconds since the film formed (Marangoni → Gibbs)
     film_volume0: np.ndarray       # (F,) float64 enclosed volume at pinch-off (Boyle), 0 for films
     time: float = 0.0              # simulated seconds
+    # (F,) float64 simulated time by which a BURSTING film must be gone, 0 while it has none (not bursting): set
+    # when it starts to burst, from how long its crack can take; past it the simulator finishes the film
+    film_burst_deadline: np.ndarray = field(default_factory=lambda: np.zeros(0))
     # Filled once per frame by Simulation from core.geometry (effects read them, never recompute).
     area: np.ndarray = field(default_factory=lambda: np.zeros(0))             # (N,) Meyer mixed Voronoi area, m^2
     normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))      # (N,3) unit area-weighted normals
@@ -87,6 +90,10 @@ class State:
     droplet_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (D,3) m
     droplet_v: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (D,3) m/s
     droplet_r: np.ndarray = field(default_factory=lambda: np.zeros(0))        # (D,) radius, m
+
+    def __post_init__(self) -> None:
+        if self.film_burst_deadline.shape[0] == 0 and self.film_state.shape[0]:
+            self.film_burst_deadline = np.zeros(self.film_state.shape[0])
 
 
 @dataclass

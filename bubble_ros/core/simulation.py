@@ -49,6 +49,7 @@ class FilmSnapshot:
 
 
 SEAT_TOLERANCE = 0.05   # m: first wand tips farther than this from the scene's left0/right0 re-mesh the tool
+BURST_BOUND_S = 2.0     # s: deadline of a film that started to burst without one from an effect (e.g. the guard)
 
 
 def _load_integrate():
@@ -72,7 +73,8 @@ class Simulation:
         self.counters: dict[str, int] = {"bubbles": 0, "films": 0, "compactions": 0, "spawn_failures": 0,
                                          "bubbles_removed": 0, "substeps_clamped": 0, "bursts": 0,
                                          "guard_frames_redone": 0, "guard_films_burst": 0,
-                                         "solution_refills": 0, "solution_dry_frames": 0}
+                                         "solution_refills": 0, "solution_dry_frames": 0,
+                                         "bursts_finished_by_timeout": 0}
         self.guard = scene.guard
         self.last_check = FrameCheck(0.0, 0.0, True)
         self._wand_speeds = WandSpeedHistory(self.guard.window_s, scene.frame_dt)
@@ -138,6 +140,7 @@ class Simulation:
         self._guarded_substeps(ctl, dt, timings)
         self.counters["bursts"] += int(np.count_nonzero((self.state.film_state == FilmState.BURSTING)
                                                         & ~bursting_before))
+        self._bound_bursts()
         b = self.model.boundary
         if b.shape[0]:
             self.state.x[b] = self._boundary_target
@@ -363,7 +366,31 @@ class Simulation:
                 effect.remap(old_to_new)
             effect.rebuild(model)
 
+    def _bound_bursts(self) -> None:
+        """A film bursting without a deadline from an effect (the guard's, a scene without bursting) gets one."""
+        s = self.state
+        unset = (s.film_state == FilmState.BURSTING) & (s.film_burst_deadline <= 0.0)
+        s.film_burst_deadline[unset] = s.time + BURST_BOUND_S
+
+    def _finish_overdue_bursts(self) -> None:
+        """Films still bursting past their deadline are finished (each effect's `finish_films`, e.g. bursting's
+        droplets, then every particle left dies), so no remnant holds the wire or the scene for good."""
+        s, m = self.state, self.model
+        late = np.flatnonzero((s.film_state == FilmState.BURSTING) & (s.film_burst_deadline > 0.0)
+                              & (s.time >= s.film_burst_deadline))
+        overdue = np.array([k for k in late if s.alive[m.film_offsets[k]:m.film_offsets[k + 1]].any()], np.int64)
+        if overdue.shape[0] == 0:
+            return
+        for _, effect in self.effects:
+            finish = getattr(effect, "finish_films", None)
+            if callable(finish):
+                finish(m, s, overdue)
+        for k in overdue:
+            s.alive[m.film_offsets[k]:m.film_offsets[k + 1]] = False
+        self.counters["bursts_finished_by_timeout"] += int(overdue.shape[0])
+
     def _topology(self) -> None:
+        self._finish_overdue_bursts()
         k = self.attached_film()
         if k is not None and self._should_pinch(k):
             self._pinch_off(k)

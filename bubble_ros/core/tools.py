@@ -21,7 +21,7 @@ from bubble_ros.core.errors import FilmError
 from bubble_ros.core.geometry import voronoi_areas
 from bubble_ros.core.model import Control, FilmState, Model, State
 from bubble_ros.core.params import ranged
-from bubble_ros.core.topology import edges_of, make_model, vertex_triangle_csr
+from bubble_ros.core.topology import edges_of, make_model, surface_pieces, vertex_triangle_csr
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 SETTLE_FRAMES = 100          # rope frames run at rest before the first film is meshed
@@ -784,6 +784,10 @@ def film_mesh(wire: np.ndarray, n_target: int) -> FilmMesh:
     new_index = np.cumsum(used) - 1
     tri = new_index[tri]
     lat = lat[used[nb:]]
+    pieces = surface_pieces(nb + lat.shape[0], tri)
+    if pieces.shape[0] > 1:   # a crack could never cross to the other pieces: the film would burst only in part
+        raise FilmError(f"wire loop is tangled or pinched: its film would fall apart into {pieces.shape[0]} pieces of "
+                        f"{', '.join(str(int(k)) for k in pieces[:4])} particles")
     normal = np.cross(axes[0], axes[1])
     xi = c + lat @ axes + _boundary_interpolation(b2, (bx - c) @ normal, lat)[:, None] * normal
     return FilmMesh(np.ascontiguousarray(np.concatenate([bx, xi])), np.ascontiguousarray(tri, np.int32), u, spacing)

@@ -6,6 +6,8 @@ Every function returns a new Model (generation bumped by the caller's argument) 
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import FilmState, Model, State
@@ -131,6 +133,7 @@ def append_film(
         film_age=np.concatenate([state.film_age, [0.0]]),
         film_volume0=np.concatenate([state.film_volume0, [0.0]]),
         time=state.time,
+        film_burst_deadline=np.concatenate([state.film_burst_deadline, [0.0]]),
     )
     _carry_extras(state, new_state, np.arange(off), n_new, kept_films=np.arange(k), n_new_films=1)
     return new_model, new_state
@@ -199,9 +202,22 @@ def compact(model: Model, state: State, generation: int,
         thickness=state.thickness[keep].copy(), air=state.air[keep].copy(), alive=np.ones(m_new, bool),
         film_state=state.film_state[films_kept].copy(), film_age=state.film_age[films_kept].copy(),
         film_volume0=state.film_volume0[films_kept].copy(), time=state.time,
+        film_burst_deadline=state.film_burst_deadline[films_kept].copy(),
     )
     _carry_extras(state, new_state, keep, 0, kept_films=films_kept, n_new_films=0)
     return new_model, new_state, idx
+
+
+def surface_pieces(n: int, triangles: np.ndarray) -> np.ndarray:
+    """Vertex counts of the edge-connected pieces of a triangle mesh of n vertices, largest first (vertices in
+    no triangle are no piece): a crack front crosses edges only, so it never reaches another piece."""
+    si, sj = edges_of(triangles)
+    graph = coo_matrix((np.ones(si.shape[0], np.int8), (si, sj)), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    used = np.zeros(n, bool)
+    used[triangles.reshape(-1)] = True
+    sizes = np.bincount(label[used])
+    return np.sort(sizes[sizes > 0])[::-1]
 
 
 def boundary_edge_count(triangles: np.ndarray) -> int:

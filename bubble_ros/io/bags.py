@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import struct
+import sys
 import threading
 import time
 from collections import Counter
@@ -19,13 +20,15 @@ from dataclasses import dataclass
 from enum import Enum
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Iterator, Mapping, Sequence
 
 import yaml
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap.writer import CompressionType, Writer
+from rosbags.interfaces import Qos
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -35,7 +38,7 @@ from bubble_ros.io.mcap_live import LiveMcap
 MSG_PACKAGE = "bubble_ros_msgs"
 MSG_DIR_ENV = "BUBBLE_ROS_MSG_DIR"
 METADATA_FILE = "metadata.yaml"
-ROSBAG2_VERSION = 8  # the metadata version ROS 2 Jazzy writes
+ROSBAG2_VERSION = 9  # the metadata version ROS 2 Jazzy writes (offered_qos_profiles as a YAML list)
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RawData = bytes | bytearray | memoryview
 
@@ -140,8 +143,14 @@ def bubble_msgtypes(store: Typestore | None = None) -> list[str]:
 @dataclass
 class _Topic:
     msgtype: str
+    offered_qos: tuple[Qos, ...] = ()  # the publishers' QoS when the topic was declared
     channel_id: int = 0  # in the current file
     count: int = 0
+
+
+def qos_profiles_yaml(offered: Sequence[Qos]) -> list[dict[str, Any]]:
+    """offered_qos_profiles as rosbag2 (Jazzy, metadata v9) writes them: policies by name, times as sec/nsec."""
+    return [dict(profile) for profile in dump_qos_v9(list(offered))]
 
 
 @dataclass
@@ -238,8 +247,9 @@ class BagWriter:
         live = self._live
         return live.committed_bytes + self._since_flush_bytes if live is not None else 0
 
-    def add_topic(self, topic: str, msgtype: str, offered_qos_profiles: str = "") -> None:
-        """Declare a topic with its type (which must be in the typestore); its definition is embedded."""
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> None:
+        """Declare a topic with its type (which must be in the typestore) and the QoS its publishers offer
+        (rosbags Qos, one per publisher; written to metadata.yaml and the MCAP channel as rosbag2 does)."""
         with self._lock:
             self._check_open()
             if topic in self._topics:
@@ -248,7 +258,7 @@ class BagWriter:
                 return
             if msgtype not in self.typestore.types:
                 raise BagError(f"message type {msgtype} is not in the typestore")
-            self._topics[topic] = _Topic(msgtype)
+            self._topics[topic] = _Topic(msgtype, tuple(offered_qos))
             if self._mcap is not None:
                 self._register(topic)
 
@@ -349,8 +359,15 @@ class BagWriter:
         if entry.msgtype not in self._schemas:
             msgdef, _ = self.typestore.generate_msgdef(entry.msgtype, ros_version=2)
             self._schemas[entry.msgtype] = self._mcap.register_schema(entry.msgtype, "ros2msg", msgdef.encode())
-        entry.channel_id = self._mcap.register_channel(topic, "cdr", self._schemas[entry.msgtype],
-                                                       {"offered_qos_profiles": ""})
+        offered = qos_profiles_yaml(entry.offered_qos)
+        metadata = {"offered_qos_profiles": yaml.safe_dump(offered, sort_keys=False) if offered else "",
+                    "topic_type_hash": self._hash(entry.msgtype)}
+        entry.channel_id = self._mcap.register_channel(topic, "cdr", self._schemas[entry.msgtype], metadata)
+
+    def _hash(self, msgtype: str) -> str:
+        if msgtype not in self._hashes:
+            self._hashes[msgtype] = _rihs01(self.typestore, msgtype)
+        return self._hashes[msgtype]
 
     def _prepare_file(self, stamp: int) -> int:
         """The log time for a message stamped `stamp`, after starting the next file if one is due."""
@@ -420,7 +437,8 @@ class BagWriter:
         state = (tuple(f.count for f in self.files), tuple(topics.items()), closed)
         if state == self._meta_written:
             return
-        write_metadata(bag, self.files, topics, self.typestore, closed=closed, hashes=self._hashes)
+        write_metadata(bag, self.files, topics, self.typestore, closed=closed, hashes=self._hashes,
+                       offered_qos={t: e.offered_qos for t, e in self._topics.items()})
         self._meta_written = state
 
     def _flush_loop(self) -> None:
@@ -438,13 +456,15 @@ CLOSED_KEY = "bubble_ros.closed"  # custom_data: "false" while the writer runs, 
 
 
 def write_metadata(bag: Path, entries: list[_File], topics: Mapping[str, tuple[str, int]], typestore: Typestore,
-                   closed: bool = True, hashes: dict[str, str] | None = None) -> Path:
-    """Write a rosbag2 (Jazzy, version 8) metadata.yaml for the bag's MCAP files atomically; returns its path."""
+                   closed: bool = True, hashes: dict[str, str] | None = None,
+                   offered_qos: Mapping[str, Sequence[Qos]] | None = None) -> Path:
+    """Write a rosbag2 (Jazzy, version 9) metadata.yaml for the bag's MCAP files atomically; returns its path."""
     count = sum(n for _, n in topics.values())
     starts = [f.start_ns for f in entries if f.start_ns is not None and f.count]
     start = min(starts) if starts else 0
     end = max((f.end_ns for f in entries if f.count), default=start)
     hashes = {} if hashes is None else hashes
+    offered_qos = offered_qos or {}
     for _, (msgtype, _) in topics.items():
         if msgtype not in hashes:
             hashes[msgtype] = _rihs01(typestore, msgtype)
@@ -457,7 +477,8 @@ def write_metadata(bag: Path, entries: list[_File], topics: Mapping[str, tuple[s
         "message_count": count,
         "topics_with_message_count": [
             {"topic_metadata": {"name": topic, "type": msgtype, "serialization_format": "cdr",
-                                "offered_qos_profiles": "", "type_description_hash": hashes[msgtype]},
+                                "offered_qos_profiles": qos_profiles_yaml(offered_qos.get(topic, ())),
+                                "type_description_hash": hashes[msgtype]},
              "message_count": n}
             for topic, (msgtype, n) in topics.items()
         ],
@@ -475,6 +496,22 @@ def write_metadata(bag: Path, entries: list[_File], topics: Mapping[str, tuple[s
     partial.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), encoding="utf-8")
     partial.replace(target)
     return target
+
+
+def _check_magic(file: Path) -> None:
+    """BagError unless the file starts as an MCAP (an empty or cut magic is a torn file, read as such later)."""
+    try:
+        with file.open("rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+    except OSError as err:
+        raise BagError(f"cannot read {file}: {_one_line(err)}") from err
+    if not MCAP_MAGIC.startswith(head):
+        raise BagError(f"{file} is not an MCAP file (bad magic)")
+
+
+def _one_line(err: BaseException) -> str:
+    """An exception's text on one line (YAML errors span several)."""
+    return " ".join(str(err).split()) or type(err).__name__
 
 
 def _rihs01(typestore: Typestore, msgtype: str) -> str:
@@ -496,15 +533,18 @@ class BagReader:
     """
 
     def __init__(self, path: str | Path, typestore: Typestore | None = None,
-                 expected_types: Mapping[str, str] | None = None, strict: bool = False):
+                 expected_types: Mapping[str, str] | None = None, strict: bool = False, progress: bool = False):
         self.path = Path(path)
         self.typestore = typestore or default_typestore()
         self.expected_types = dict(expected_types or {})
         self.strict = strict
+        self.progress = progress  # a tqdm bar on stderr while iterating (the bag tools' long runs)
         self.counters: Counter[str] = Counter()
         self.truncated_bytes = 0
         self.yielded = 0  # messages the last iteration yielded
         self.files, self.metadata = self._locate()
+        for file in self.files:
+            _check_magic(file)
 
     @property
     def recovered(self) -> bool:
@@ -531,17 +571,35 @@ class BagReader:
         self.truncated_bytes = 0
         self.yielded = 0
         last_stamp: dict[str, int] = {}
-        for file in self.files:
-            for message in self._scan(file):
-                if message.stamp_ns < last_stamp.get(message.topic, message.stamp_ns):
-                    self._skip(Skip.STAMP_BACKWARDS, f"{message.topic} at {message.stamp_ns} ns")
-                    continue
-                last_stamp[message.topic] = message.stamp_ns
-                self.yielded += 1
-                yield message
+        bar = self._progress_bar()
+        try:
+            for file in self.files:
+                for message in self._scan(file):
+                    bar.update(1)
+                    if message.stamp_ns < last_stamp.get(message.topic, message.stamp_ns):
+                        self._skip(Skip.STAMP_BACKWARDS, f"{message.topic} at {message.stamp_ns} ns")
+                        continue
+                    last_stamp[message.topic] = message.stamp_ns
+                    self.yielded += 1
+                    yield message
+        finally:
+            bar.close()
         self._check_against_metadata(self.yielded)
         if self.truncated and self.yielded == 0:
             raise BagError(f"{self.path}: {self.truncation()}")
+
+    def _progress_bar(self) -> Any:
+        """tqdm over the bag's messages (total from metadata.yaml when there is one); disabled unless asked."""
+        from tqdm import tqdm
+
+        total = None
+        if self.metadata is not None:
+            try:
+                total = int(self.metadata.get("message_count", 0)) or None
+            except (TypeError, ValueError):
+                total = None
+        return tqdm(total=total, unit="msg", desc=self.path.name, file=sys.stderr, disable=not self.progress,
+                    dynamic_ncols=True)
 
     def messages(self) -> Iterator[BagMessage]:
         """Same as iterating the reader."""
@@ -559,8 +617,33 @@ class BagReader:
                             schemas[record.id] = record.name
                         elif isinstance(record, Channel):
                             found.setdefault(record.topic, schemas.get(record.schema_id, ""))
-                except (McapError, EOFError, ValueError, struct.error):
-                    pass  # a torn tail: the channels before it are all there is
+                except Exception:  # a torn tail or a corrupted chunk: the channels before it are all there is
+                    pass
+        return found
+
+    def topic_types(self) -> dict[str, str]:
+        """Topic -> type of the topics that hold messages: from metadata.yaml if there is one (no scan), else
+        every channel declared in the files."""
+        if self.metadata is None:
+            return self.topics()
+        try:
+            return {entry["topic_metadata"]["name"]: entry["topic_metadata"]["type"]
+                    for entry in self.metadata.get("topics_with_message_count") or []
+                    if int(entry.get("message_count", 1)) > 0}
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise BagError(f"{self.path / METADATA_FILE}: topics_with_message_count is malformed ({err})") from err
+
+    def offered_qos(self) -> dict[str, list[Qos]]:
+        """Topic -> the QoS its publishers offered, from metadata.yaml (v8 YAML string or v9 list; {} without)."""
+        if self.metadata is None:
+            return {}
+        found: dict[str, list[Qos]] = {}
+        try:
+            for entry in self.metadata.get("topics_with_message_count") or []:
+                topic = entry["topic_metadata"]
+                found[topic["name"]] = parse_qos(topic.get("offered_qos_profiles") or [])
+        except Exception as err:  # rosbags' ReaderError, or a malformed entry
+            raise BagError(f"{self.path / METADATA_FILE}: offered_qos_profiles do not parse: {err}") from err
         return found
 
     def deserialize(self, message: BagMessage) -> object:
@@ -570,7 +653,8 @@ class BagReader:
         try:
             return self.typestore.deserialize_cdr(message.data, message.msgtype)
         except Exception as err:
-            raise BagError(f"{message.topic} at {message.stamp_ns} ns does not decode as {message.msgtype}: {err}") from err
+            raise BagError(f"{message.topic} at {message.stamp_ns} ns does not decode as {message.msgtype}: "
+                           f"{err}") from err
 
     def decoded(self) -> Iterator[tuple[str, str, int, object]]:
         """(topic, msgtype, stamp_ns, message object); undecodable messages are counted and skipped."""
@@ -584,6 +668,8 @@ class BagReader:
             yield message.topic, message.msgtype, message.stamp_ns, obj
 
     def _locate(self) -> tuple[list[Path], dict[str, Any] | None]:
+        if self.path.is_file() and self.path.name == METADATA_FILE:  # `tool bag/metadata.yaml` means the bag
+            self.path = self.path.parent
         if self.path.is_file():
             if self.path.suffix != ".mcap":
                 raise BagError(f"{self.path} is not an .mcap file (only MCAP storage is supported)")
@@ -595,9 +681,10 @@ class BagReader:
             try:
                 meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
                 storage = meta.get("storage_identifier")
-                files = [self.path / name for name in meta["relative_file_paths"]]
-            except (yaml.YAMLError, KeyError, TypeError) as err:
-                raise BagError(f"{meta_path} is not rosbag2 metadata: {err}") from err
+                files = [self.path / str(name) for name in meta["relative_file_paths"]]
+                int(meta.get("message_count", 0))
+            except (yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError, OSError) as err:
+                raise BagError(f"{meta_path} is not rosbag2 metadata ({_one_line(err)})") from err
             if storage != "mcap":
                 raise BagError(f"{self.path} uses storage {storage!r}; only mcap is supported")
             missing = [str(f) for f in files if not f.is_file()]
@@ -609,12 +696,18 @@ class BagReader:
             raise BagError(f"{self.path} holds neither {METADATA_FILE} nor .mcap files")
         return files, None
 
+    def _scan(self, file: Path) -> Iterator[BagMessage]:
+        try:
+            yield from self._scan_records(file)
+        except OSError as err:  # unreadable (permissions, I/O error, removed meanwhile)
+            raise BagError(f"cannot read {file}: {_one_line(err)}") from err
+
     def _skip(self, reason: Skip, detail: str) -> None:
         if self.strict:
             raise BagError(f"{reason.value}: {detail}")
         self.counters[reason.value] += 1
 
-    def _scan(self, file: Path) -> Iterator[BagMessage]:
+    def _scan_records(self, file: Path) -> Iterator[BagMessage]:
         size = file.stat().st_size
         with file.open("rb") as stream:
             head = stream.read(len(MCAP_MAGIC))
@@ -641,6 +734,9 @@ class BagReader:
                     self.truncated_bytes += size - position
                     self._skip(Skip.TRUNCATED_TAIL, f"{file} ends inside a record at byte {position} ({err})")
                     break
+                except Exception as err:  # a chunk's zstd/lz4 decoder rejects its bytes (their own error types)
+                    raise BagError(f"{file}: corrupted data ({type(err).__name__}: "
+                                   f"{_one_line(err)})") from err
                 if isinstance(record, Schema):
                     schemas[record.id] = record.name
                 elif isinstance(record, Channel):
@@ -684,11 +780,12 @@ def reindex(path: str | Path, typestore: Typestore | None = None) -> Path:
     staging = bag.parent / f".{bag.name}.reindex"
     if staging.exists():
         shutil.rmtree(staging)
+    offered = reader.offered_qos()
     with BagWriter(staging, reader.typestore, background_flush=False) as writer:
         declared = set()
         for topic, msgtype in reader.topics().items():
             if msgtype in reader.typestore.types:
-                writer.add_topic(topic, msgtype)
+                writer.add_topic(topic, msgtype, offered.get(topic, ()))
                 declared.add(topic)
         for message in reader:
             if message.topic in declared:

@@ -29,7 +29,7 @@ PARAMS = (
     Param("rate", 1.0, "Speed factor for recorded pacing.", low=0.01, high=1000.0),
     Param("wait_for_subscribers_s", 2.0, "Wait this long for a subscriber on each topic before starting.",
           low=0.0, high=60.0),
-    Param("loop", False, "Play again from the start when the bag ends."),
+    Param("loop", False, "Play again from the start when the bag ends.", runtime=True),
 )
 
 

@@ -24,9 +24,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 DEFAULT_TOPICS = [qos.SKELETON, qos.SKELETON_TRUTH, qos.WANDS, qos.FILM_MESH, qos.FILM_TOPOLOGY, qos.DROPLETS,
                   qos.DIAGNOSTICS, qos.SCENE]
-# Subscriptions match the publishers' QoS; unknown topics get best effort (matches any publisher).
+# What the graph's publishers offer on each topic (the player offers the same). The recorder asks for what
+# matches the offers it sees (qos.request_for_offers), with the depth given here (unknown topics: 100).
 TOPIC_QOS: dict[str, QoSProfile] = {
-    qos.SKELETON: qos.SKELETON_QOS, qos.SKELETON_TRUTH: qos.SKELETON_QOS, qos.WANDS: qos.WANDS_QOS,
+    qos.SKELETON: qos.SKELETON_PUB_QOS, qos.SKELETON_TRUTH: qos.SKELETON_PUB_QOS, qos.WANDS: qos.WANDS_QOS,
     qos.FILM_MESH: qos.MESH_QOS, qos.FILM_TOPOLOGY: qos.LATCHED_QOS, qos.DROPLETS: qos.MESH_QOS,
     qos.DIAGNOSTICS: qos.DIAGNOSTICS_QOS, qos.SCENE: qos.LATCHED_QOS,
 }
@@ -45,12 +46,13 @@ PARAMS = (
     Param("discovery_period_s", 0.5, "How often to look for the recorded topics' publishers.", low=0.05, high=10.0),
     Param("diagnostics_period_s", 1.0, "Period of this node's health on /diagnostics.", low=0.1, high=60.0),
     Param("stall_warn_s", 5.0, "WARN when no message (other than /diagnostics) was written for this long while "
-          "topics are subscribed.", low=0.1, high=3600.0),
+          "topics are subscribed.", low=0.1, high=3600.0, runtime=True),
 )
 
 
 class BagRecorderNode(Node):
-    """Subscribes raw (CDR bytes, no deserialisation) and appends every message to the bag."""
+    """Subscribes raw (CDR bytes, no deserialisation) and appends every message to the bag; metadata.yaml
+    records the QoS each topic's publishers offered (rosbag2 v9 form)."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__("bag_recorder", **node_kwargs)
@@ -85,9 +87,12 @@ class BagRecorderNode(Node):
         for topic, types in self.get_topic_names_and_types():
             if topic not in wanted or topic in self._subscribed or not types:
                 continue
+            offers = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]
+            if not offers:  # subscribed once a publisher offers its QoS, as rosbag2 does
+                continue
             ros_type = types[0]  # e.g. bubble_ros_msgs/msg/FilmMesh
             try:
-                self.writer.add_topic(topic, ros_type)
+                self.writer.add_topic(topic, ros_type, [qos.bag_qos(o) for o in offers])
                 msg_class = _import_type(ros_type)
             except (BagError, ImportError, AttributeError) as exc:
                 if ros_type not in self.skipped_types:
@@ -96,7 +101,7 @@ class BagRecorderNode(Node):
                 continue
             self._subscribed[topic] = self.create_subscription(
                 msg_class, topic, lambda raw, t=topic: self.on_message(t, raw),
-                TOPIC_QOS.get(topic, qos.SKELETON_QOS), raw=True)
+                qos.request_for_offers(offers, TOPIC_QOS.get(topic, qos.SKELETON_QOS).depth), raw=True)
 
     def on_message(self, topic: str, raw: bytes) -> None:
         try:

@@ -1,5 +1,9 @@
 """Topic names and the QoS chosen for each (see README's topic table)."""
+from collections.abc import Sequence
+
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 SKELETON = "/bubble/skeleton"
 SKELETON_TRUTH = "/bubble/skeleton/ground_truth"
@@ -10,10 +14,14 @@ DROPLETS = "/bubble/droplets"
 DIAGNOSTICS = "/diagnostics"
 SCENE = "/bubble/scene"
 
-# Tracking: sensor-data QoS (best effort, volatile): a lost sample is replaced 33 ms later. Keep 100 (3 s) so
-# a burst (a stalled publisher catching up, several bodies per camera frame) is not cut to 5.
+# Tracking subscribers: sensor-data QoS (best effort, volatile): a lost sample is replaced 33 ms later. Keep 100
+# (3 s) so a burst (a stalled publisher catching up, several bodies per camera frame) is not cut to 5.
 SKELETON_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
+# The skeleton publisher offers reliable (REP-2003: drivers publish reliable, subscribers choose), so default-QoS
+# subscribers (a recorder, `ros2 topic echo`) match; the stabilizer and visualizer keep SKELETON_QOS.
+SKELETON_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
 # Wands drive the simulation step by step: published reliably, kept deep for lossless readers (visualizer,
 # recorder, a simulator with lossless:=true for bit-exact replays).
 WANDS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
@@ -30,3 +38,27 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
+
+
+def _bag_time(duration: Duration) -> QosTime:
+    ns = duration.nanoseconds
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """A QoS profile as rosbags' Qos, the form metadata.yaml records per publisher (rmw and rosbags share
+    the policy numbers; an infinite duration becomes rmw's {sec: 9223372036, nsec: 854775807})."""
+    return Qos(QosHistory(int(profile.history)), int(profile.depth), QosReliability(int(profile.reliability)),
+               QosDurability(int(profile.durability)), _bag_time(profile.deadline), _bag_time(profile.lifespan),
+               QosLiveliness(int(profile.liveliness)), _bag_time(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def request_for_offers(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:
+    """A subscription that matches every offer (rosbag2's adapt_request_to_offers): reliable only if all
+    publishers are, transient-local only if all are (then their latched samples arrive)."""
+    reliable = bool(offers) and all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = bool(offers) and all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)

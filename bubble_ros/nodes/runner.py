@@ -1,13 +1,15 @@
-"""The Jazzy main() idiom shared by every node: init, spin, clean exit on SIGINT/SIGTERM."""
+"""The Jazzy main() idiom shared by every node: init, spin, clean exit on SIGINT/SIGTERM; and spinning until a
+condition holds, for the probes of the benchmarks and tests."""
 from __future__ import annotations
 
 import os
 import sys
-from pathlib import Path
+import time
+from functools import partial
 from typing import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 
 from bubble_ros.nodes import standby
@@ -30,13 +32,15 @@ def configure_middleware() -> None:
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Build the node, spin until shutdown; a ParameterError exits with status 2 and its message."""
     node = None
-    # bubble_installation's hot standby (`standby: true`): warm up, wait for "start" (or end unused)
-    if os.environ.pop(standby.ENV, None) == "1" and not standby.wait():
-        return 0
+    is_standby = os.environ.pop(standby.ENV, None) == "1"
     configure_middleware()
     try:
         rclpy.init(args=args)
+        # bubble_installation's hot standby (`standby: true`): warm up, join DDS, wait for "start" (or end unused)
+        if is_standby and not standby.wait():
+            return 0
         node = factory()
+        standby.leave_dds()
         finished = getattr(node, "finished", None)
         if finished is None:
             rclpy.spin(node)
@@ -57,3 +61,17 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def spin_until(executor_or_node: Executor | Node, predicate: Callable[[], object], timeout_s: float,
+               step_s: float = 0.05) -> bool:
+    """Spin once (waiting at most step_s), test predicate, until it holds or timeout_s has passed; returns its
+    last value. A bare node is spun by rclpy's global executor."""
+    spin_once = (partial(rclpy.spin_once, executor_or_node) if isinstance(executor_or_node, Node)
+                 else executor_or_node.spin_once)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        spin_once(timeout_sec=step_s)
+        if predicate():
+            return True
+    return bool(predicate())

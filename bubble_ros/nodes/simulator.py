@@ -1,15 +1,24 @@
-"""simulator node: wand poses in, soap-film meshes out, stepped by the wand messages' stamps."""
+"""simulator node: wand poses in, soap-film meshes out, stepped by the wand messages' stamps.
+
+At start, before the wand subscription exists, every film kernel the scene can use is loaded (core/warmup.py),
+so the first wands are not met by seconds of numba cache loading. The topology goes out when it changes and
+again every topology_period_s, so a reader that lost or never got the current one (a stale topology from
+another graph on the domain, a dropped sample) heals even while the film keeps its generation for minutes.
+"""
 from __future__ import annotations
 
 import dataclasses
 import time
 
+import numpy as np
 from rclpy.node import Node
 
 from bubble_ros.core.driver import SimulationDriver
 from bubble_ros.core.errors import FilmError
+from bubble_ros.core.model import FilmState
 from bubble_ros.core.scene import load_scene
 from bubble_ros.core.simulation import Simulation
+from bubble_ros.core.warmup import warm_up
 from bubble_ros.io import messages as conv
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.health import CounterDelta, Health, describe_counts
@@ -23,7 +32,7 @@ from std_msgs.msg import String
 
 PARAMS = (
     Param("scene", "default", "Scene name (config/scenes/<name>.yaml) or path to a scene YAML."),
-    Param("frame_id", "world", "Frame of the published meshes."),
+    Param("frame_id", "world", "Frame of the published meshes.", runtime=True),
     Param("max_catchup_frames", 25, "Most frames stepped for one wand message; a longer gap jumps the clock.",
           low=1, high=500),
     Param("threads", 1, "numba threads for the film kernels; 1 avoids oversubscribing a machine shared with the "
@@ -32,14 +41,20 @@ PARAMS = (
           "to the newest message and count the skipped ones, so a flood never builds a backlog."),
     Param("diagnostics_period_s", 1.0, "Period of the timings, counters and health on /diagnostics.", low=0.1,
           high=60.0),
-    Param("input_timeout_s", 5.0, "No wand message for this long: diagnostics WARN.", low=0.1, high=86400.0),
+    Param("input_timeout_s", 5.0, "No wand message for this long: diagnostics WARN.", low=0.1, high=86400.0,
+          runtime=True),
     Param("film_lost_s", 5.0, "No film for this long while the film is stepped: diagnostics WARN.", low=0.1,
-          high=86400.0),
+          high=86400.0, runtime=True),
     Param("min_real_time_factor", 0.9, "Simulated / wall seconds below this (and behind the input): WARN.",
-          low=0.01, high=1.0),
+          low=0.01, high=1.0, runtime=True),
+    Param("warm_up", True, "At start, step a throwaway small copy of the scene through film, pinch-off, burst, "
+          "droplets and a new film, so every kernel is loaded before the first wand (about a second)."),
+    Param("topology_period_s", 2.0, "Publish the current topology again this often (it also goes out at every "
+          "change), so a reader that lost it heals; 0 = only on change.", low=0.0, high=3600.0),
     Param("frame_budget_s", 0.05, "Most wall seconds of stepping per wand message when the film falls behind (fewer "
           "catch-up frames, the rest of the gap jumped and counted), so meshes keep coming at about 1/budget Hz on "
-          "a slow or loaded machine; 0 = off (max_catchup_frames only); not used when lossless.", low=0.0, high=10.0),
+          "a slow or loaded machine; 0 = off (max_catchup_frames only); not used when lossless.", low=0.0, high=10.0,
+          runtime=True),
 )
 # Busy at least this fraction of a diagnostics period (and frames jumped): the film is behind the visitor.
 _BUSY_FRACTION = 0.5
@@ -79,6 +94,8 @@ class SimulatorNode(Node):
         except FilmError as exc:
             raise ParameterError(f"parameter 'scene' = {self.config['scene']!r}: {exc}") from exc
         self.scene_name = scene.name
+        if self.config["warm_up"]:  # before any endpoint: nobody sends wands to a node still loading kernels
+            self.get_logger().info(warm_up(scene).describe())
         self.mesh_pub = self.create_publisher(FilmMesh, qos.FILM_MESH, qos.MESH_QOS)
         self.topology_pub = self.create_publisher(FilmTopology, qos.FILM_TOPOLOGY, qos.LATCHED_QOS)
         self.droplets_pub = self.create_publisher(Droplets, qos.DROPLETS, qos.MESH_QOS)
@@ -103,11 +120,15 @@ class SimulatorNode(Node):
         self._film_seen_clock_ns = now_ns
         self._busy_s = 0.0  # wall seconds spent in on_wands, all told
         self._period_start = (now_ns, 0, 0, 0.0)  # node clock, frames, skipped frames, busy s at the last report
+        self._topology_msg: FilmTopology | None = None  # the last topology published
+        self.topology_repeats = 0
         self.create_timer(self.config["diagnostics_period_s"], self.on_diagnostics)
+        if self.config["topology_period_s"] > 0.0:
+            self.create_timer(self.config["topology_period_s"], self.on_topology_tick)
         self.create_subscription(WandPair, qos.WANDS, self.on_wands,
                                  qos.WANDS_QOS if self.config["lossless"] else qos.WANDS_NEWEST_QOS)
-        self.get_logger().info(f"scene '{self.scene_name}' ready: {self.driver.simulation.snapshot().positions.shape[0]}"
-                               " particles")
+        particles = self.driver.simulation.snapshot().positions.shape[0]
+        self.get_logger().info(f"scene '{self.scene_name}' ready: {particles} particles")
 
     def on_wands(self, msg: WandPair, info: dict | None) -> None:
         """One wand message (the newest unless lossless). `info` is rclpy's MessageInfo (a required second
@@ -148,11 +169,13 @@ class SimulatorNode(Node):
             return
         frame_id = self.config["frame_id"]
         if result.topology_changed:
-            self.topology_pub.publish(conv.snapshot_to_topology_msg(result.snapshot, result.stamp_ns, frame_id))
+            self._topology_msg = conv.snapshot_to_topology_msg(result.snapshot, result.stamp_ns, frame_id)
+            self.topology_pub.publish(self._topology_msg)
         self.mesh_pub.publish(conv.snapshot_to_mesh_msg(result.snapshot, result.stamp_ns, frame_id))
         if len(result.snapshot.droplet_radii):
             self.droplets_pub.publish(conv.snapshot_to_droplets_msg(result.snapshot, result.stamp_ns, frame_id))
-        if len(result.snapshot.film_states):
+        # A film still bursting is not one a visitor sees: a remnant that never finishes must read as lost.
+        if np.any(result.snapshot.film_states != np.uint8(FilmState.BURSTING)):
             self._film_seen_clock_ns = now_ns
         self._last_result = result
         self._last_callback_s = time.perf_counter() - started
@@ -160,6 +183,12 @@ class SimulatorNode(Node):
             cost = self._last_callback_s / max(result.frames_stepped, 1)
             self._frame_cost_s = cost if self._frame_cost_s is None else \
                 (1.0 - _COST_WEIGHT) * self._frame_cost_s + _COST_WEIGHT * cost
+
+    def on_topology_tick(self) -> None:
+        """The current topology again (the same message), for readers that lost it."""
+        if self._topology_msg is not None:
+            self.topology_pub.publish(self._topology_msg)
+            self.topology_repeats += 1
 
     def _catchup_frames(self) -> int:
         """max_catchup_frames, lowered to what fits in frame_budget_s at the measured cost per frame."""
@@ -194,7 +223,8 @@ class SimulatorNode(Node):
         values.update(dataclasses.asdict(counters))
         values.update(self.driver.simulation.counters)
         values.update(malformed=self.malformed, wand_messages=self.wand_messages, skipped_messages=self.gaps.skipped,
-                      publisher_restarts=self.gaps.restarts, lossless=int(self.config["lossless"]))
+                      publisher_restarts=self.gaps.restarts, lossless=int(self.config["lossless"]),
+                      topology_repeats=self.topology_repeats)
         # Real-time factor of this period: simulated seconds per node-clock second.
         clock0, frames0, jumped0, busy0 = self._period_start
         wall_s = (now_ns - clock0) / NS_PER_S
@@ -229,7 +259,9 @@ class SimulatorNode(Node):
         events = {k: v for k, v in dataclasses.asdict(self.driver.counters).items() if k in _REJECTIONS
                   or k.startswith(("rejected_", "clamped_"))}
         events.update(malformed=self.malformed, failures=self.failures, resyncs=self.driver.counters.resyncs,
+                      clock_jumps=self.driver.counters.clock_jumps,
                       guard_films_burst=sim.counters.get("guard_films_burst", 0),
+                      bursts_finished_by_timeout=sim.counters.get("bursts_finished_by_timeout", 0),
                       spawn_failures=sim.counters.get("spawn_failures", 0))
         events.update({k: v for k, v in sim.counters.items() if k.startswith(("rejected_", "clamped_"))})
         grown = self._events.since_last(events)
@@ -247,8 +279,15 @@ class SimulatorNode(Node):
         if grown.get("resyncs"):
             self.health.warn(f"wand stamps jumped back {grown['resyncs']} time(s): clock re-synchronised, "
                              "the film goes on")
+        if grown.get("clock_jumps"):
+            self.health.warn(f"wand stamps jumped ahead {grown['clock_jumps']} time(s) by more than "
+                             f"{self.driver.jump_horizon_ns / NS_PER_S:g} s: clock followed, the film goes on "
+                             "(not counted as skipped frames)")
         if grown.get("guard_films_burst"):
             self.health.warn(f"plausibility guard burst {grown['guard_films_burst']} film(s) (implausible motion)")
+        if grown.get("bursts_finished_by_timeout"):
+            self.health.warn(f"{grown['bursts_finished_by_timeout']} burst(s) outlived their deadline and were "
+                             "finished (a remnant no crack reached)")
         if grown.get("spawn_failures"):
             self.health.warn(f"{grown['spawn_failures']} new film(s) failed to form on the wire")
         if not sim.solution.can_make_film():

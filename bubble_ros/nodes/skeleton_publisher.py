@@ -34,29 +34,34 @@ PARAMS = (
     Param("seed", 1, "Seed of the synthetic noise.", low=0, high=2**31 - 1),
     Param("rate_hz", 30.0, "Synthetic camera rate.", low=1.0, high=240.0),
     Param("duration_s", 0.0, "Synthetic script length (0 = the gesture's own length).", low=0.0, high=86400.0),
-    Param("loop", False, "Start the synthetic script or bag again when it ends (a day-long stand-in)."),
+    Param("loop", False, "Start the synthetic script or bag again when it ends (a day-long stand-in).",
+          runtime=True),
     Param("second_visitor", False, "Add a second, farther visitor to the synthetic scene."),
     Param("speed", 1.0, "Playback speed: 1 = real time, 2 = twice as fast (synthetic and bag).", low=0.01, high=100.0),
     Param("wait_for_subscribers_s", 3.0, "A script or bag starts once a subscriber is matched, or after this long "
           "(best effort keeps nothing for late joiners).", low=0.0, high=600.0),
+    Param("match_settle_s", 0.5, "Wait this long after the first match before publishing (the writer sees the match "
+          "a moment before the reader takes samples); 0 for a looping stand-in, whose restart then costs less.",
+          low=0.0, high=10.0),
     Param("exit_when_done", True, "Exit once a finite source has been published (ignored with loop)."),
     Param("bag_path", "", "Bag directory or .mcap file for source=bag."),
     Param("bag_topic", qos.SKELETON, "Skeleton topic inside the bag."),
     Param("markers_topic", "/body_tracking_data", "MarkerArray topic for source=markers."),
     Param("model_path", "", "Pose model file for source=mediapipe."),
     Param("device", "", "Camera device/URI for source=nite2 or mediapipe ('' = first found)."),
-    Param("frame_id", "camera", "Frame of the published skeletons."),
+    Param("frame_id", "camera", "Frame of the published skeletons (markers keep their header.frame_id if set).",
+          runtime=True),
 )
 
 
 class SkeletonPublisherNode(Node):
-    """Publishes one Skeleton per visible body on /bubble/skeleton (sensor-data QoS)."""
+    """Publishes one Skeleton per visible body on /bubble/skeleton (reliable: subscribers choose, REP-2003)."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__("skeleton_publisher", **node_kwargs)
         self.config = declare(self, PARAMS)
         self.kind = SourceKind(self.config["source"])
-        self.pub = self.create_publisher(Skeleton, qos.SKELETON, qos.SKELETON_QOS)
+        self.pub = self.create_publisher(Skeleton, qos.SKELETON, qos.SKELETON_PUB_QOS)
         self.truth_pub = None
         self.published = 0
         self._done = False
@@ -71,7 +76,7 @@ class SkeletonPublisherNode(Node):
 
     def _start(self) -> None:
         if self.kind is SourceKind.SYNTHETIC:
-            self.truth_pub = self.create_publisher(Skeleton, qos.SKELETON_TRUTH, qos.SKELETON_QOS)
+            self.truth_pub = self.create_publisher(Skeleton, qos.SKELETON_TRUTH, qos.SKELETON_PUB_QOS)
             self._loops = 0
             self._source: SyntheticSource | None = None   # built at the first tick, on the node clock
             self._last_stamp_ns: int | None = None
@@ -101,8 +106,9 @@ class SkeletonPublisherNode(Node):
                                rate_hz=self.config["rate_hz"], duration_s=duration,
                                second_visitor=self.config["second_visitor"], start_ns=start_ns)
 
-    def _publish(self, frame) -> None:
-        self.pub.publish(conv.skeleton_to_msg(frame, self.config["frame_id"]))
+    def _publish(self, frame, frame_id: str = "") -> None:
+        """One skeleton, in the frame of its source if it has one (markers), else the frame_id parameter."""
+        self.pub.publish(conv.skeleton_to_msg(frame, frame_id or self.config["frame_id"]))
         self.published += 1
 
     def _waiting_for_subscribers(self) -> bool:
@@ -113,8 +119,7 @@ class SkeletonPublisherNode(Node):
         if self._matched_ns is None and self.pub.get_subscription_count() > 0:
             self._matched_ns = now
         waited = (now - self._created_ns) * 1e-9
-        # Matching is seen by the writer a moment before the reader takes samples: settle 0.5 s.
-        settled = self._matched_ns is not None and (now - self._matched_ns) * 1e-9 >= 0.5
+        settled = self._matched_ns is not None and (now - self._matched_ns) * 1e-9 >= self.config["match_settle_s"]
         self._started = settled or waited >= self.config["wait_for_subscribers_s"]
         return not self._started
 
@@ -200,10 +205,10 @@ class SkeletonPublisherNode(Node):
 
     # --- live cameras -----------------------------------------------------------------------------
     def _on_markers(self, msg) -> None:
-        stamp_markers = [(m.id, m.pose.position.x, m.pose.position.y, m.pose.position.z,
-                          conv.stamp_to_ns(m.header.stamp)) for m in msg.markers if m.action == m.ADD]
-        for frame in self._bridge.convert(stamp_markers):
-            self._publish(frame)
+        markers = [(m.id, m.pose.position.x, m.pose.position.y, m.pose.position.z, conv.stamp_to_ns(m.header.stamp),
+                    m.action, m.header.frame_id) for m in msg.markers]  # DELETE/DELETEALL applied by the bridge
+        for body in self._bridge.bodies(markers):
+            self._publish(body.frame, body.frame_id)
 
     def _on_device_tick(self) -> None:
         for frame in self._device.poll(self.get_clock().now().nanoseconds):

@@ -17,17 +17,17 @@ from bubble_ros_msgs.msg import Skeleton, WandPair
 from diagnostic_msgs.msg import DiagnosticArray
 
 PARAMS = (
-    Param("frame_id", "world", "Frame of the published wands."),
+    Param("frame_id", "world", "Frame of the published wands.", runtime=True),
     Param("hold_after_s", 1.0, "With no skeleton for this long, publish held wands so the film keeps living.",
-          low=0.1, high=60.0),
+          low=0.1, high=60.0, runtime=True),
     Param("hold_rate_hz", 30.0, "Rate of the held-wand messages while nobody is tracked.", low=1.0, high=240.0),
     Param("diagnostics_period_s", 1.0, "Period of the counters on /diagnostics.", low=0.1, high=60.0),
     Param("max_rate_hz", 60.0, "Most WandPair messages per second whatever the skeleton rate (every skeleton is "
           "filtered; in between the newest estimate wins).", low=1.0, high=240.0),
     Param("input_timeout_s", 10.0, "No skeleton message at all for this long: diagnostics ERROR.", low=0.1,
-          high=86400.0),
+          high=86400.0, runtime=True),
     Param("no_visitor_s", 60.0, "Skeletons but no tracked visitor for this long: diagnostics WARN.", low=0.1,
-          high=86400.0),
+          high=86400.0, runtime=True),
 )
 # Counters that describe normal tracking (not a rejected input): shown in the values, never a warning.
 _INFO_COUNTERS = frozenset({"inferred", "not_tracked", "body_switch", "gap_reset", "speed_clamped", "accel_clamped",
@@ -129,7 +129,8 @@ class StabilizerNode(Node):
         values.update(malformed=self.malformed, published=self.published,
                       driving_body=self.selector.active_body if self.selector.active_body is not None else -1,
                       method=self.stabilizer.config.method.value, skeletons=self.skeletons,
-                      coalesced=self.limiter.coalesced, max_rate_hz=float(self.config["max_rate_hz"]))
+                      coalesced=self.limiter.coalesced, max_rate_hz=float(self.config["max_rate_hz"]),
+                      wand_subscribers=self.pub.get_subscription_count())  # matched: who gets the wands
         self._assess(now_ns)
         self.diag_pub.publish(self.health.report(now_ns, values, ok_text="tracking"))
 

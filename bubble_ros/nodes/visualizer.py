@@ -2,10 +2,17 @@
 
 Recordings never overwrite one another (a file per start, rotated by size/duration, the last N kept)
 and are written without the .rrd footer, whose per-chunk manifest would grow in memory all day.
+
+A mesh is joined with the topology of its own generation. The newest few topologies are kept by generation,
+so a stale one (another graph on the domain, a late duplicate) never evicts the current; a mesh whose
+topology has not arrived yet waits (the newest one only) and is drawn when it comes. Such waits are counted
+in diagnostics, not logged one by one.
 """
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
+from dataclasses import dataclass
 from pathlib import Path
 
 from rclpy.node import Node
@@ -50,16 +57,28 @@ PARAMS = (
           "(e.g. 2GB or 25%). A viewer you start yourself for output=connect: rerun --memory-limit 2GB."),
     Param("diagnostics_period_s", 1.0, "Period of this node's health on /diagnostics.", low=0.1, high=60.0),
     Param("no_mesh_warn_s", 5.0, "WARN when no film mesh was shown for this long (ERROR after 6x this).",
-          low=0.1, high=3600.0),
+          low=0.1, high=3600.0, runtime=True),
     Param("url", "rerun+http://127.0.0.1:9876/proxy", "Viewer address for output=connect; served address for "
           "output=serve (0.0.0.0 to let other machines connect)."),
     Param("server_memory_limit", "256MB", "output=serve: data kept for viewers that connect late; the oldest is "
           "dropped beyond this (e.g. 256MB or 5%)."),
     Param("colour_mode", ColourMode.INTERFERENCE.value, "Film colouring.", choices=[m.value for m in ColourMode]),
     Param("film_every_n", 1, "Log every n-th film frame (decimation for day-long runs).", low=1, high=1000),
-    Param("film_interval_s", 0.5, "And at most one film frame per this much stamp time (0 = every frame).", low=0.0, high=60.0),
+    Param("film_interval_s", 0.5, "And at most one film frame per this much stamp time (0 = every frame).", low=0.0,
+          high=60.0),
     Param("log_skeleton", True, "Log the raw skeleton joints and bones."),
 )
+# Topologies kept by generation: the current one, the one before (meshes still queued) and a stale one or two.
+_TOPOLOGIES_KEPT = 4
+
+
+@dataclass(frozen=True)
+class _Waiting:
+    """The newest mesh whose topology generation has not arrived yet, with the droplets it would be drawn with."""
+
+    mesh: FilmMesh
+    droplets: Droplets | None
+    since_s: float  # time.monotonic() when it arrived
 
 
 class VisualizerNode(Node):
@@ -86,11 +105,16 @@ class VisualizerNode(Node):
             self.logger = RerunLogger(options)
         except (RenderError, OSError) as exc:
             raise ParameterError(f"parameter 'output' = {output.value!r}: {exc}") from exc
-        self.topology: FilmTopology | None = None
+        self.topologies: OrderedDict[int, FilmTopology] = OrderedDict()  # by generation, oldest first
         self.droplets: Droplets | None = None
         self.wire = None
         self.meshes = 0
         self.rejected = 0
+        self._waiting: _Waiting | None = None
+        self.topology_waits = 0    # meshes that arrived before their topology (kept, the newest one)
+        self.waits_shown = 0       # of those, drawn when their topology arrived
+        self.waits_replaced = 0    # of those, replaced by a newer mesh before it did (never drawn)
+        self.shown_generation = -1  # topology generation of the last mesh drawn
         self.health = Health("bubble_ros/visualizer")
         self._events = CounterDelta()
         self._last_mesh_s = time.monotonic()
@@ -122,26 +146,56 @@ class VisualizerNode(Node):
             return
         self.logger.log_wands(conv.stamp_to_ns(msg.header.stamp), left, right)
 
+    @property
+    def topology(self) -> FilmTopology | None:
+        """The newest topology received (None before the first)."""
+        return next(reversed(self.topologies.values()), None)
+
     def on_topology(self, msg: FilmTopology) -> None:
-        self.topology = msg
+        """Keep it under its generation (a repeat replaces it); draw the mesh that waited for it."""
+        generation = int(msg.topology_generation)
+        self.topologies.pop(generation, None)
+        self.topologies[generation] = msg
+        while len(self.topologies) > _TOPOLOGIES_KEPT:
+            self.topologies.popitem(last=False)
+        waiting = self._waiting
+        if waiting is not None and int(waiting.mesh.topology_generation) == generation:
+            self._waiting = None
+            if self._show(waiting.mesh, msg, waiting.droplets):
+                self.waits_shown += 1
 
     def on_droplets(self, msg: Droplets) -> None:
         self.droplets = msg
 
     def on_mesh(self, msg: FilmMesh) -> None:
-        if self.topology is None:
-            self.rejected += 1
+        """Draw the mesh with its generation's topology; without one yet, keep it (newest wins) until it comes."""
+        topology = self.topologies.get(int(msg.topology_generation))
+        if topology is None:
+            self.topology_waits += 1
+            if self._waiting is not None:
+                self.waits_replaced += 1
+            self._waiting = _Waiting(msg, self.droplets, time.monotonic())
+            self.droplets = None
             return
+        if self._waiting is not None:  # a newer mesh is drawn: the waiting one is out of date
+            self.waits_replaced += 1
+            self._waiting = None
+        self._show(msg, topology, self.droplets)
+
+    def _show(self, msg: FilmMesh, topology: FilmTopology, droplets: Droplets | None) -> bool:
+        """Join, check and log one mesh; False (counted, throttled warning) when it does not fit its topology."""
         try:
-            view = conv.mesh_msgs_to_view(msg, self.topology, self.droplets)
+            view = conv.mesh_msgs_to_view(msg, topology, droplets)
             self.logger.log_snapshot(conv.stamp_to_ns(msg.header.stamp), view)
         except (ValueError, RenderError) as exc:
             self.rejected += 1
             self._rejected_log.warning(f"mesh not shown: {exc}")
-            return
+            return False
         self.droplets = None
         self.meshes += 1
+        self.shown_generation = int(msg.topology_generation)
         self._last_mesh_s = time.monotonic()
+        return True
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         if any(s.name == self.health.name for s in msg.status):
@@ -164,21 +218,32 @@ class VisualizerNode(Node):
         grown = self._events.since_last(counts)
         if grown.get("rejected"):
             self.health.warn(f"{grown['rejected']} messages rejected (not shown) in the last period")
-        limits = {k: v for k, v in grown.items() if k.endswith("over_limit") or k in ("flush_failed", "latest_link_failed")}
+        limits = {k: v for k, v in grown.items()
+                  if k.endswith("over_limit") or k in ("flush_failed", "latest_link_failed")}
         if limits:
             self.health.warn(describe_counts(limits))
         quiet_s = now_s - self._last_mesh_s
         warn_s = self.config["no_mesh_warn_s"]
+        waiting = self._waiting
+        why = "is the simulator running?" if waiting is None else (
+            f"the newest mesh, generation {int(waiting.mesh.topology_generation)}, has waited "
+            f"{now_s - waiting.since_s:.0f} s for its topology")
         if quiet_s >= 6.0 * warn_s:
-            self.health.error(f"no film mesh shown for {quiet_s:.0f} s (is the simulator running?)")
+            self.health.error(f"no film mesh shown for {quiet_s:.0f} s ({why})")
         elif quiet_s >= warn_s:
-            self.health.warn(f"no film mesh shown for {quiet_s:.0f} s")
+            self.health.warn(f"no film mesh shown for {quiet_s:.0f} s" + ("" if waiting is None else f" ({why})"))
         rrd = self.logger.rrd_file
+        newest = self.topology
         values: dict[str, float | int | str] = {
             "meshes": self.meshes, "rejected": self.rejected, "seconds_since_mesh": round(quiet_s, 3),
+            "topology_waits": self.topology_waits, "waits_shown": self.waits_shown,
+            "waits_replaced": self.waits_replaced, "mesh_waiting": int(waiting is not None),
+            "topology_generation": int(newest.topology_generation) if newest is not None else -1,
+            "shown_generation": self.shown_generation,
             "film_logged": self.logger.counters["film_logged"], "rotations": self.logger.counters["rotations"],
             "rrd_file": str(rrd) if rrd is not None else "", "rrd_bytes": _size(rrd)}
-        self.diag_pub.publish(self.health.report(self.get_clock().now().nanoseconds, values, ok_text="showing the film"))
+        self.diag_pub.publish(self.health.report(self.get_clock().now().nanoseconds, values,
+                                                 ok_text="showing the film"))
 
     def destroy_node(self) -> None:
         self.logger.close()

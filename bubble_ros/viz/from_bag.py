@@ -12,6 +12,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from bubble_ros.io.bag_needs import ExitCode, Need, fail, lacking
 from bubble_ros.io.bags import BagReader
 from bubble_ros.io.errors import BagError
 from bubble_ros.render.demo import DemoSnapshot
@@ -19,6 +20,7 @@ from bubble_ros.render.errors import RenderError
 from bubble_ros.render.raster import Camera, orbit_camera, render_snapshot, write_gif, write_png
 from bubble_ros.render.thinfilm import ColourMode
 from bubble_ros.viz.rerun_logger import BodySample, OutputMode, RerunLogger, RerunOptions, WandSample
+from bubble_ros.viz.scene import SkeletonSource
 
 MESH = "bubble_ros_msgs/msg/FilmMesh"
 TOPOLOGY = "bubble_ros_msgs/msg/FilmTopology"
@@ -111,16 +113,17 @@ def render_bag(bag: str | Path | BagReader, out_dir: str | Path, every: int = 1,
     return written
 
 
-def bag_to_rerun(bag: str | Path, logger: RerunLogger) -> dict[str, int]:
+def bag_to_rerun(bag: str | Path | BagReader, logger: RerunLogger) -> dict[str, int]:
     """Log every bubble_ros topic of a bag through logger; returns the reader's skip counters."""
-    reader = BagReader(bag)
+    reader = bag if isinstance(bag, BagReader) else BagReader(bag)
     assembler = SnapshotAssembler()
-    for _, msgtype, _, msg in reader.decoded():
-        if msgtype == SKELETON:
+    for topic, msgtype, _, msg in reader.decoded():
+        if msgtype == SKELETON:  # tracked and ground-truth bodies go to their own entities
             names = tuple(msg.joint_names)
             logger.log_skeleton(BodySample(stamp_ns(msg.header), int(msg.body_id), names,
                                       np.asarray(msg.positions, np.float32).reshape(-1, 3),
-                                      np.asarray(msg.confidence, np.float32), np.asarray(msg.tracking_state)))
+                                      np.asarray(msg.confidence, np.float32), np.asarray(msg.tracking_state)),
+                                SkeletonSource.of_topic(topic))
         elif msgtype == WAND_PAIR:
             logger.log_wands(stamp_ns(msg.header), _wand(msg.left), _wand(msg.right))
         elif msgtype == DIAGNOSTICS:
@@ -158,15 +161,21 @@ def main_render(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"))
     parser.add_argument("--mode", choices=[m.value for m in ColourMode], default=ColourMode.INTERFERENCE.value)
     parser.add_argument("--gif-fps", type=float, default=None)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
     args = parser.parse_args(argv)
     try:
-        reader = BagReader(args.bag)
+        reader = BagReader(args.bag, progress=not args.no_progress)
+        missing = lacking(reader, Need.FILM)  # e.g. a skeleton-only bag: says to replay it first
+        if missing:
+            return fail(missing, ExitCode.LACKS)
         paths = render_bag(reader, args.out_dir, args.every, *args.size, ColourMode(args.mode), gif_fps=args.gif_fps)
-    except (BagError, RenderError) as exc:  # a torn bag that gave nothing says so here
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except (BagError, RenderError, OSError) as exc:  # a torn bag that gave nothing says so here
+        return fail(str(exc))
     if reader.truncated:
         print(f"warning: {args.bag} is {reader.truncation()}", file=sys.stderr)
+    if not paths:
+        skipped = {k: v for k, v in reader.counters.items() if v}
+        return fail(f"no film frame of {args.bag} could be drawn (skipped: {skipped or 'none'})", ExitCode.LACKS)
     print(f"wrote {len(paths)} frames to {args.out_dir}")
     return 0
 
@@ -180,6 +189,7 @@ def main_rrd(argv: list[str] | None = None) -> int:
     parser.add_argument("--spawn", action="store_true", help="spawn a viewer instead")
     parser.add_argument("--film-interval", type=float, default=0.0, help="seconds between film frames (0: all)")
     parser.add_argument("--mode", choices=[m.value for m in ColourMode], default=ColourMode.INTERFERENCE.value)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (on stderr)")
     args = parser.parse_args(argv)
     if args.spawn:
         output = OutputMode.SPAWN
@@ -189,19 +199,32 @@ def main_rrd(argv: list[str] | None = None) -> int:
         output = OutputMode.CONNECT
     else:
         output = OutputMode.SAVE
-    rrd = args.rrd or Path(args.bag).with_suffix(".rrd")
+    try:  # the bag is checked before the recording is opened: a bad path leaves no empty .rrd behind
+        reader = BagReader(args.bag, progress=not args.no_progress)
+        missing = lacking(reader, Need.DRAWABLE)
+    except BagError as exc:
+        return fail(str(exc))
+    if missing:
+        return fail(missing, ExitCode.LACKS)
+    rrd = args.rrd or reader.path.with_suffix(".rrd")
+    saves = output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT)
+    fresh = saves and not rrd.exists()
     options = RerunOptions(output=output, rrd_path=rrd, url=args.connect or RerunOptions().url,
                            film_interval_s=args.film_interval, colour_mode=ColourMode(args.mode))
-    logger = RerunLogger(options)
     try:
-        counters = bag_to_rerun(args.bag, logger)
-    except BagError as exc:
+        logger = RerunLogger(options)
+    except (OSError, RuntimeError, ValueError) as exc:
+        return fail(f"cannot open the Rerun output: {exc}")
+    try:
+        counters = bag_to_rerun(reader, logger)
+    except (BagError, OSError) as exc:
         logger.close()
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        if fresh:  # a recording cut by a corrupted bag is not left behind as if whole
+            rrd.unlink(missing_ok=True)
+        return fail(str(exc))
     logger.close()
     if "truncated_bytes" in counters:
         print(f"warning: {args.bag} is {_torn(counters)}", file=sys.stderr)
-    print(f"logged {args.bag} -> {output.value} {rrd if output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT) else ''}"
+    print(f"logged {args.bag} -> {output.value} {rrd if saves else ''}"
           f" skipped: {counters}")
     return 0

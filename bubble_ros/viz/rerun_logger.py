@@ -1,5 +1,10 @@
 """Logs skeletons, wands, film, droplets and diagnostics to one Rerun recording on a "ros_time" timeline.
 
+The scene (viz/scene.py): a z-up world; skeletons in camera coordinates under `world/camera`, whose
+Transform3D is the stabilizer's camera pose, tracked and ground-truth bodies on separate entities;
+every output carries the blueprint of viz/blueprint.py. Each finished file is compacted by
+`rerun rrd optimize` in a child process (viz/compact.py), so `rerun rrd stats` finds it optimised.
+
 Pure (no rclpy). The film's triangles are logged only when its topology generation changes; other
 frames carry positions and vertex colours as a partial Mesh3D update. Film frames are decimated
 (every n-th and at most one per `film_interval_s` of stamp time) to bound a day-long recording.
@@ -13,6 +18,7 @@ Entity paths from input (body ids, diagnostics names) are bounded, so absurd inp
 from __future__ import annotations
 
 import os
+import time
 from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass, field
 from datetime import timedelta
@@ -26,9 +32,13 @@ import rerun as rr
 
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.thinfilm import ColourMode, vertex_colours
+from bubble_ros.viz import scene
+from bubble_ros.viz.blueprint import scene_blueprint
+from bubble_ros.viz.compact import Compaction, Compactor
 from bubble_ros.viz.rrd_files import Rotation, SessionFiles
+from bubble_ros.viz.scene import CameraPose, SkeletonSource
 
-TIMELINE = "ros_time"
+TIMELINE = scene.TIMELINE
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 FILM_ALPHA = 170  # interference films are translucent; false-colour films opaque
 
@@ -45,6 +55,10 @@ BONES: tuple[tuple[str, str], ...] = (
     ("ankle_right", "foot_right"),
 )
 TRACKING_COLOURS = np.array([[90, 90, 90], [230, 180, 40], [60, 220, 90]], dtype=np.uint8)  # not/inferred/tracked
+TRUTH_JOINT_COLOUR = np.array([245, 245, 255], dtype=np.uint8)  # ground truth: one colour, thinner
+BONE_STYLE = {SkeletonSource.TRACKED: (0.008, (180, 180, 190)), SkeletonSource.GROUND_TRUTH: (0.004, (150, 235, 150))}
+JOINT_RADIUS = {SkeletonSource.TRACKED: 0.02, SkeletonSource.GROUND_TRUTH: 0.012}
+RATE_WINDOW_NS = 1_000_000_000  # rates/<stream>_hz: messages per this much stamp time
 MAX_BODIES = 16  # bodies drawn at once (a Kinect tracks 6); more are counted, not drawn
 MAX_DIAGNOSTIC_SERIES = 512  # distinct diagnostics/<name> series; new names beyond are counted, not logged
 MAX_COUNTED_ENTITIES = 256  # per-entity `logged:` counters; the rest count as `logged:other`
@@ -90,6 +104,11 @@ class RerunOptions:
     viewer_memory_limit: str = "25%"  # output=spawn: the viewer drops its oldest data beyond this
     server_memory_limit: str = "256MB"  # output=serve: what the server keeps for late viewers (oldest dropped)
     body_timeout_s: float = 2.0  # a body unseen this long (stamp time) is cleared from the view
+    camera: CameraPose = field(default_factory=CameraPose.from_stabilizer)  # the stabilizer's camera→world
+    blueprint: bool = True  # send viz/blueprint.py's layout with the recording (a created stream only)
+    compaction: Compaction = Compaction.OBJECT_STORE  # each finished file, by a child process
+    compact_max_mb: float = 512.0  # larger files are left as written (the optimiser holds a file in memory)
+    compact_timeout_s: float = 5.0  # close() waits this long for compaction, then leaves the file as written
 
     @property
     def saves(self) -> bool:
@@ -109,6 +128,10 @@ class RerunOptions:
             raise RenderError(f"flush_tick_s must be in (0, 60], got {self.flush_tick_s}")
         if self.body_timeout_s <= 0:
             raise RenderError(f"body_timeout_s must be > 0, got {self.body_timeout_s}")
+        self.camera.validate()
+        if not (self.compact_max_mb >= 0 and self.compact_timeout_s >= 0):
+            raise RenderError(f"compact_max_mb and compact_timeout_s must be >= 0, got {self.compact_max_mb}, "
+                              f"{self.compact_timeout_s}")
 
 
 class WandLike(Protocol):
@@ -142,6 +165,10 @@ class BodySample:
     tracking_state: np.ndarray
 
 
+def _blueprint(options: RerunOptions) -> Any:
+    return scene_blueprint() if options.blueprint else None
+
+
 def _stream(options: RerunOptions, path: Path | None) -> rr.RecordingStream:
     """A recording stream with the sinks the options ask for (path: the file for the save modes)."""
     batcher = None
@@ -149,9 +176,9 @@ def _stream(options: RerunOptions, path: Path | None) -> rr.RecordingStream:
         batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=options.flush_tick_s))
     stream = rr.RecordingStream(options.application_id, batcher_config=batcher)
     if options.output is OutputMode.SPAWN:
-        stream.spawn(memory_limit=options.viewer_memory_limit)
+        stream.spawn(memory_limit=options.viewer_memory_limit, default_blueprint=_blueprint(options))
     else:
-        stream.set_sinks(*_sinks(options, path))
+        stream.set_sinks(*_sinks(options, path), default_blueprint=_blueprint(options))
     return stream
 
 
@@ -197,6 +224,14 @@ class RerunLogger:
         elif options.saves:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
         self.stream = stream if stream is not None else _stream(options, path)
+        self._owns_stream = stream is None
+        self.camera = options.camera
+        # Finished files are optimised by a child process, one at a time (counted in self.counters).
+        self.compactor = Compactor(options.compaction if options.saves else Compaction.OFF, options.compact_max_mb,
+                                   self.counters)
+        self._rate_start: dict[str, int] = {}
+        self._rate_count: Counter[str] = Counter()
+        self._log_static_scene()
         self._film_generation: int | None = None
         self._film_frames = 0
         self._last_film_ns: int | None = None
@@ -217,14 +252,30 @@ class RerunLogger:
         """Finish the current file and go on in the next one (same recording id: a viewer joins them)."""
         if self.files is None:
             raise RenderError("only naming=session recordings rotate")
+        finished = self.files.current
         path = self._open_file()
-        self.stream.set_sinks(*_sinks(self.options, path))  # flushes and closes the previous file
-        # Every file stands alone: triangles, joint labels and trails again in the first frames.
+        self.stream.set_sinks(*_sinks(self.options, path), default_blueprint=_blueprint(self.options) if
+                              self._owns_stream else None)  # flushes and closes the previous file
+        # Every file stands alone: world, camera, triangles, joint labels and trails again in the first frames.
+        self._log_static_scene()
         self._film_generation = None
         self._joint_names.clear()
         self._last_trail_ns = None
         self.counters["rotations"] += 1
+        if finished is not None:
+            self.compactor.start(finished)  # skipped (counted) while the previous one still runs
         return path
+
+    def set_camera_pose(self, pose: CameraPose) -> None:
+        """Place the camera (and so every skeleton) anew, e.g. when the stabilizer's pose is known."""
+        pose.validate()
+        self.camera = pose
+        self._log(0, scene.CAMERA, pose.transform(), static=True)
+
+    def _log_static_scene(self) -> None:
+        """The z-up world and the camera frame, static, at the start of every file."""
+        for entity, archetype in scene.static_scene(self.camera):
+            self._log(0, entity, archetype, static=True)
 
     def _open_file(self) -> Path:
         assert self.files is not None
@@ -235,7 +286,8 @@ class RerunLogger:
 
     # the one seam every record goes through (tests count calls here)
     def _log(self, stamp_ns: int, entity: str, archetype: Any, static: bool = False) -> None:
-        if self.files is not None and self.files.due():
+        # Only data rotates a file: static records (and the blueprint, ~90 kB) start every file.
+        if not static and self.files is not None and self.files.due():
             self.rotate()
         if not static:
             self.stream.set_time(TIMELINE, timestamp=np.datetime64(int(stamp_ns), "ns"))
@@ -246,28 +298,50 @@ class RerunLogger:
         else:
             self.counters["logged:other"] += 1
 
-    def log_skeleton(self, frame: Any) -> None:
-        """Joints coloured by tracking state, and bones, of one SkeletonFrame-like body."""
+    def log_skeleton(self, frame: Any, source: SkeletonSource = SkeletonSource.TRACKED) -> None:
+        """Joints and bones of one SkeletonFrame-like body, in camera coordinates under world/camera.
+
+        Tracked joints are coloured by tracking state; the ground truth is one colour on its own entity.
+        """
         positions = np.asarray(frame.positions, dtype=np.float32).reshape(-1, 3)
         states = np.clip(np.asarray(frame.tracking_state, dtype=np.int64), 0, 2)
         names = list(frame.joint_names)
         if len(names) != len(positions) or len(states) != len(positions):
             raise RenderError(f"skeleton has {len(names)} names, {len(positions)} positions, {len(states)} states")
-        base = f"world/skeleton/body_{int(frame.body_id)}"
+        base = scene.body_entity(source, int(frame.body_id))
         if not self._track_body(base, int(frame.stamp_ns)):
             self.counters["bodies_over_limit"] += 1
             return
+        if source is SkeletonSource.TRACKED:
+            self._count_rate("skeletons", int(frame.stamp_ns))
+            colours = TRACKING_COLOURS[states]
+        else:
+            colours = np.broadcast_to(TRUTH_JOINT_COLOUR, (len(positions), 3))
         if self._joint_names.get(base) != names:  # labels and radii only when the joint set changes
             self._joint_names[base] = names
-            joints = rr.Points3D.from_fields(positions=positions, colors=TRACKING_COLOURS[states], radii=0.02,
+            joints = rr.Points3D.from_fields(positions=positions, colors=colours, radii=JOINT_RADIUS[source],
                                              labels=names, show_labels=False)
         else:
-            joints = rr.Points3D.from_fields(positions=positions, colors=TRACKING_COLOURS[states])
+            joints = rr.Points3D.from_fields(positions=positions, colors=colours)
         self._log(frame.stamp_ns, f"{base}/joints", joints)
         index = {name: i for i, name in enumerate(names)}
         bones = [positions[[index[a], index[b]]] for a, b in BONES if a in index and b in index]
         if bones:
-            self._log(frame.stamp_ns, f"{base}/bones", rr.LineStrips3D(bones, radii=0.008, colors=[180, 180, 190]))
+            radius, colour = BONE_STYLE[source]
+            self._log(frame.stamp_ns, f"{base}/bones", rr.LineStrips3D(bones, radii=radius, colors=[colour]))
+
+    def _count_rate(self, stream: str, stamp_ns: int) -> None:
+        """Count one message of a stream; once per RATE_WINDOW_NS of stamps, log rates/<stream>_hz."""
+        start = self._rate_start.get(stream)
+        if start is None or stamp_ns < start:  # first message, or the stamps went back: a new window
+            self._rate_start[stream], self._rate_count[stream] = stamp_ns, 1
+            return
+        if stamp_ns - start < RATE_WINDOW_NS:
+            self._rate_count[stream] += 1
+            return
+        rate = self._rate_count[stream] * 1e9 / (stamp_ns - start)
+        self._rate_start[stream], self._rate_count[stream] = stamp_ns, 1
+        self.log_diagnostics(stamp_ns, {f"rates/{stream}_hz": rate})  # diagnostics/rates/…, scene.RATES
 
     def _track_body(self, base: str, stamp_ns: int) -> bool:
         """Note the body seen now; clear bodies unseen for body_timeout_s; False if too many are in view."""
@@ -289,6 +363,7 @@ class RerunLogger:
 
     def log_wands(self, stamp_ns: int, left: WandLike, right: WandLike, wire: np.ndarray | None = None) -> None:
         """Both wands now, and the raw and smoothed hand paths as line strips (paper Fig. 4/10)."""
+        self._count_rate("wands", int(stamp_ns))
         for side, wand in (("left", left), ("right", right)):
             colour = [255, 120, 40] if wand.tracked else [120, 120, 120]
             self._log(stamp_ns, f"world/wands/{side}", rr.Points3D([np.asarray(wand.position, dtype=np.float32)],
@@ -309,6 +384,7 @@ class RerunLogger:
     def log_film(self, stamp_ns: int, snapshot: Any) -> bool:
         """Film mesh of a FilmSnapshot-like; returns False when decimation skipped this frame."""
         self._film_frames += 1
+        self._count_rate("film_frames", int(stamp_ns))
         due = (self._film_frames - 1) % self.options.film_every_n == 0 and (
             self._last_film_ns is None or stamp_ns - self._last_film_ns >= self.options.film_interval_s * 1e9)
         new_topology = snapshot.topology_generation != self._film_generation
@@ -375,9 +451,14 @@ class RerunLogger:
         return True
 
     def close(self, timeout_s: float = 5.0) -> bool:
-        """Flush and disconnect the sinks (the .rrd is complete afterwards); False if a flush failed."""
+        """Flush and disconnect the sinks (the .rrd is complete afterwards), then compact the last file (after an
+        earlier one still running), within compact_timeout_s in all; False if a flush failed."""
         flushed = self.flush(timeout_s)
         self.stream.disconnect()
+        deadline = time.monotonic() + self.options.compact_timeout_s
+        self.compactor.wait(self.options.compact_timeout_s)
+        if self.rrd_file is not None and self.compactor.start(self.rrd_file):
+            self.compactor.wait(max(0.0, deadline - time.monotonic()))
         return flushed
 
     def _film_colours(self, positions: np.ndarray, snapshot: Any) -> np.ndarray:

@@ -8,7 +8,8 @@ reached by a plane front crossing the opposite edge of one of its triangles, or 
 per-vertex gathers until nothing before the end of the substep changes. An ignited particle dies
 (`state.alive` False) at its ignition time; triangles whose last vertex died become droplets (paper sec. 6.1).
 Live particles next to the crack keep their scheduled arrival times, so a compaction between substeps
-loses no front. Topology is never compacted here.
+loses no front. Topology is never compacted here. A film that starts to burst gets a deadline
+(`state.film_burst_deadline`, see burst_bound_s); the simulator calls `finish_films` on one still bursting past it.
 """
 from __future__ import annotations
 
@@ -28,11 +29,14 @@ LIQUID_DENSITY = 1000.0          # kg/m^3
 PAPER_THICKNESS_UNIT = 1e-9      # m per paper thickness unit (λ_thi = 20–50 → 20–50 nm)
 REL_TOL = 1e-12                  # a gather pass "changes" a time only if it drops by more than this, relative
 MAX_PASSES = 256                 # gather passes per substep at most (hits counted in BurstingEffect.pass_cap_hits)
+MIN_BURST_S = 0.1                # s: a film's burst deadline is never sooner than this after it started
 
 
 @dataclass(frozen=True)
 class Params:
-    """λ_thi in paper units (nm), surface tension γ (N/m), whether wire particles burst, droplet pool settings."""
+    """λ_thi in paper units (nm), surface tension γ (N/m), whether wire particles burst, droplet pool settings,
+    and the burst deadline: `timeout_factor` × the time a Taylor–Culick front at the film's median thickness
+    needs to cross the film's extent, at most `max_burst_s` (a film still bursting then is finished at once)."""
 
     lambda_thi: float = 30.0
     gamma: float = 0.03
@@ -40,10 +44,14 @@ class Params:
     spawn_droplets: bool = True
     droplet_lifetime: float = 3.0
     ground_z: float = 0.0
+    timeout_factor: float = 10.0
+    max_burst_s: float = 2.0
 
     def __post_init__(self) -> None:
         check_range("bursting.lambda_thi", self.lambda_thi, 1.0, 1000.0)
         check_range("bursting.gamma", self.gamma, 0.01, 0.08)
+        check_range("bursting.timeout_factor", self.timeout_factor, 1.0, 1000.0)
+        check_range("bursting.max_burst_s", self.max_burst_s, MIN_BURST_S, 600.0)
         check_range("bursting.droplet_lifetime", self.droplet_lifetime, 0.01, 60.0)
         check_range("bursting.ground_z", self.ground_z, -100.0, 100.0)
 
@@ -55,6 +63,18 @@ class Params:
 def rim_speed(gamma: float, thickness: float) -> float:
     """Taylor–Culick rim speed √(2γ/(ρe)) in m/s."""
     return math.sqrt(2.0 * gamma / (LIQUID_DENSITY * thickness))
+
+
+def burst_bound_s(params: Params, x: np.ndarray, thickness: np.ndarray) -> float:
+    """Longest a burst of the film with these live positions and thicknesses may take (s): timeout_factor × its
+    extent (bounding-box diagonal) / the rim speed at its median thickness, within [MIN_BURST_S, max_burst_s]."""
+    if x.shape[0] == 0:
+        return MIN_BURST_S
+    extent = float(np.linalg.norm(x.max(axis=0) - x.min(axis=0)))
+    e = thickness[thickness > 0.0]
+    e_ref = max(float(np.median(e)) if e.shape[0] else 0.0, params.threshold_m)
+    crossing = extent / rim_speed(params.gamma, e_ref)
+    return min(max(params.timeout_factor * crossing, MIN_BURST_S), params.max_burst_s)
 
 
 @njit(cache=True)
@@ -298,10 +318,32 @@ class BurstingEffect:
         if not dying.any():
             return
         films = np.unique(model.film_of_vertex[dying])
+        self._start_deadlines(model, state, films, t0)
         state.film_state[films] = np.uint8(FilmState.BURSTING)
+        self._kill(model, state, dying)
+
+    def finish_films(self, model: Model, state: State, films: np.ndarray) -> None:
+        """End these films' bursts now (the simulator calls it past their deadline): every particle left burns
+        at state.time and its triangles become droplets, as at the end of a crack front."""
+        mine = np.zeros(model.n_films, dtype=bool)
+        mine[np.asarray(films, dtype=np.int64)] = True
+        left = state.alive & mine[model.film_of_vertex]
+        self.ignite(np.flatnonzero(left), state.time)
+        self._kill(model, state, left)
+
+    def _start_deadlines(self, model: Model, state: State, films: np.ndarray, t0: float) -> None:
+        """Films starting to burst at t0 get their deadline (state.film_burst_deadline) from burst_bound_s."""
+        for k in films[state.film_burst_deadline[films] <= 0.0]:
+            a, b = int(model.film_offsets[k]), int(model.film_offsets[k + 1])
+            live = state.alive[a:b]
+            bound = burst_bound_s(self.params, state.x[a:b][live], state.thickness[a:b][live])
+            state.film_burst_deadline[k] = t0 + bound
+
+    def _kill(self, model: Model, state: State, dying: np.ndarray) -> None:
+        """Mark `dying` dead; triangles whose last vertex died now become droplets (paper sec. 6.1)."""
         dead_before = ~state.alive
         state.alive[dying] = False
-        if p.spawn_droplets:
+        if self.params.spawn_droplets:
             pos, vel, mass = droplets_from_triangles(state.x, state.v, model.mass, model.triangles, model.vt_ptr,
                                                      dead_before, ~state.alive)
             self.droplets.spawn(pos, vel, mass)
