@@ -29,6 +29,7 @@ CONSOLE_SCRIPTS = [
     "bubble_installation = bubble_ros.apps.installation:main",
     "bench_restart = bubble_ros.apps.bench_restart:main",
     "bubble_scene_survey = bubble_ros.apps.scene_survey:main",
+    "bench_accuracy = bubble_ros.apps.bench_accuracy:main",
 ]
 
 setup(

@@ -6,13 +6,17 @@ take their value strings, tuple fields take lists, nested dataclasses take neste
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from enum import Enum
 from pathlib import Path
-from typing import Any, Mapping, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import yaml
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")   # a config is a dataclass
 
 
 class ConfigError(ValueError):
@@ -25,7 +29,8 @@ def build_config(config_type: type[T], values: Mapping[str, Any]) -> T:
     known = {f.name for f in dataclasses.fields(config_type) if f.init}
     unknown = sorted(set(values) - known)
     if unknown:
-        raise ConfigError(f"{config_type.__name__} has no field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        raise ConfigError(f"{config_type.__name__} has no field(s) {', '.join(unknown)}; "
+                          f"known: {', '.join(sorted(known))}")
     kwargs: dict[str, Any] = {}
     for name, raw in values.items():
         default = getattr(defaults, name)
@@ -35,7 +40,7 @@ def build_config(config_type: type[T], values: Mapping[str, Any]) -> T:
                 kwargs[name] = raw if isinstance(raw, enum_type) else enum_type(raw)
             except ValueError as exc:
                 raise ConfigError(f"{name} = {raw!r}; use one of {', '.join(str(m.value) for m in enum_type)}") from exc
-        elif dataclasses.is_dataclass(default) and isinstance(raw, Mapping):
+        elif dataclasses.is_dataclass(default) and not isinstance(default, type) and isinstance(raw, Mapping):
             kwargs[name] = build_config(type(default), raw)
         elif isinstance(default, tuple) or (default is None and isinstance(raw, (list, tuple))):
             kwargs[name] = tuple(float(x) for x in raw)

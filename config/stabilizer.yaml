@@ -15,6 +15,7 @@ stabilizer:
     camera_rpy_rad: [1.5707963267948966, 0.0, 1.5707963267948966]
     camera_quaternion_xyzw: [0.0, 0.0, 0.0, 1.0]
     scale: 1.0
+    camera_frame_id: camera      # that pose goes out on /tf_static as world -> this (the skeletons' frame_id)
     volume_min_m: [-2.0, -2.5, 0.0]   # installation volume: wrists outside are rejected
     volume_max_m: [2.0, 2.5, 3.0]
     max_speed_mps: 8.0

@@ -17,3 +17,5 @@ visualizer:
     log_skeleton: true
     diagnostics_period_s: 1.0
     no_mesh_warn_s: 5.0           # WARN after this long without a film mesh, ERROR after 6x
+    world_frame_id: world         # world/camera follows this -> camera_frame_id transform on /tf_static
+    camera_frame_id: camera       # (the stabilizer's camera pose; its defaults until one arrives)

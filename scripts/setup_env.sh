@@ -1,16 +1,25 @@
 #!/usr/bin/env bash
-# Create or refresh .venv: pinned wheels, the messages of msg/ built with rosidl, the package editable.
+# Create or refresh .venv: pinned wheels, the interface packages of interfaces/ (bubble_ros_msgs from msg/, and
+# tf2_msgs, which has no PyPI wheel) built with rosidl, the package editable.
 # Needs cmake, make, a C and a C++ compiler and the Python headers: checked before anything is created.
-# Idempotent: a stamp of the inputs' hashes skips the work when nothing changed (about 0.1 s).
+# Idempotent: a stamp of the inputs' hashes skips the work when nothing changed (about 0.1 s); each interface
+# package has its own stamp, so only a new or changed one is (re)built.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
 VENV=${BUBBLE_VENV:-$ROOT/.venv}
 STAMP=$VENV/.bubble_ros_stamp
 
+# The files an interface package is built from (its msg/ may be a symlink, as bubble_ros_msgs' is).
+package_inputs() { printf '%s\n' "$1/CMakeLists.txt" "$1/package.xml" "$1"/msg/*.msg; }
 want_stamp() {
-  cat requirements.txt setup.py interfaces/bubble_ros_msgs/CMakeLists.txt interfaces/bubble_ros_msgs/package.xml msg/*.msg \
-    | sha256sum | cut -d' ' -f1
+  local pkg inputs=(requirements.txt setup.py)
+  for pkg in interfaces/*/; do mapfile -t -O ${#inputs[@]} inputs < <(package_inputs "${pkg%/}"); done
+  cat "${inputs[@]}" | sha256sum | cut -d' ' -f1
+}
+# One package's stamp: its own files and the rosidl/ROS wheels it is generated and compiled with.
+package_stamp() {
+  { grep '^ros-jazzy-' requirements.txt; package_inputs "$1" | xargs cat; } | sha256sum | cut -d' ' -f1
 }
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$(want_stamp)" ] && [ -x "$VENV/bin/python" ]; then
   exit 0
@@ -75,19 +84,29 @@ echo "setup: installing pinned wheels (requirements.txt)"
 "$VENV/bin/python" -m pip install --quiet --upgrade pip >/dev/null
 "$VENV/bin/python" -m pip install --quiet -r requirements.txt
 
-echo "setup: building messages (interfaces/bubble_ros_msgs, msg/*.msg) with rosidl"
-BUILD=$ROOT/build/bubble_ros_msgs
-rm -rf "$BUILD"; mkdir -p "$BUILD"
-(
-  cd "$BUILD"
-  export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV PATH=$VENV/bin:$PATH
-  cmake "$ROOT/interfaces/bubble_ros_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VENV/bin/python" \
-    -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release >cmake.log 2>&1 || { tail -40 cmake.log >&2; exit 1; }
-  make -j"$(nproc)" >make.log 2>&1 || { tail -40 make.log >&2; exit 1; }
-  make install >install.log 2>&1 || { tail -40 install.log >&2; exit 1; }
-)
+# Each package of interfaces/ into the venv, unless the stamp in its installed share/ says it is current.
+build_interface() {
+  local src=$ROOT/interfaces/$1 build=$ROOT/build/$1 stamp=$VENV/share/$1/.bubble_ros_stamp want
+  want=$(package_stamp "interfaces/$1")
+  if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then return 0; fi
+  echo "setup: building interfaces/$1 with rosidl"
+  rm -rf "$build"; mkdir -p "$build"
+  (
+    cd "$build"
+    export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV PATH=$VENV/bin:$PATH
+    cmake "$src" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VENV/bin/python" \
+      -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release >cmake.log 2>&1 || { tail -40 cmake.log >&2; exit 1; }
+    make -j"$(nproc)" >make.log 2>&1 || { tail -40 make.log >&2; exit 1; }
+    make install >install.log 2>&1 || { tail -40 install.log >&2; exit 1; }
+  ) || { echo "setup: building interfaces/$1 failed (logs in $build)" >&2; exit 1; }
+  echo "$want" > "$stamp"
+}
+for pkg in interfaces/*/; do
+  pkg=${pkg%/}; build_interface "${pkg#interfaces/}"
+done
 echo "setup: installing bubble_ros (editable)"
 "$VENV/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e .
-"$VENV/bin/python" -c 'import rclpy, bubble_ros_msgs.msg, bubble_ros' || { echo "setup: import check failed" >&2; exit 1; }
+"$VENV/bin/python" -c 'import rclpy, bubble_ros_msgs.msg, tf2_msgs.msg, bubble_ros' \
+  || { echo "setup: import check failed" >&2; exit 1; }
 want_stamp > "$STAMP"
 echo "setup: ready ($VENV)"

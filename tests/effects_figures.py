@@ -10,8 +10,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _effect_meshes import barycentric_areas, disc, grid, icosphere, model_from_mesh, state_for  # noqa: E402
-from bubble_ros.core.effects import (air_inflow, air_pressure, air_transfer, bursting, collisions,  # noqa: E402
-                                     drainage)
+from bubble_ros.core.effects import air_inflow, air_pressure, air_transfer, bursting, collisions, drainage  # noqa: E402
 from bubble_ros.core.model import Control, FilmState  # noqa: E402
 
 
@@ -28,7 +27,7 @@ def rim_speed_table() -> None:
         effect.ignite(np.array([0]), 0.0)
         t, r = [], []
         while state.alive.any():
-            effect.apply(model, state, Control(), np.zeros_like(x), 2e-4)
+            effect.frame(model, state, Control(), np.zeros_like(x), 2e-4)
             state.time += 2e-4
             t.append(state.time)
             r.append(np.sqrt(area[~state.alive].sum() / np.pi))
@@ -49,7 +48,7 @@ def mysels_table() -> None:
         state = state_for(model, x, 20e-6)
         eff = drainage.build({"law": law}, model)
         for _ in range(1000):
-            eff.apply(model, state, Control(), np.zeros_like(x), 0.1)
+            eff.frame(model, state, Control(), np.zeros_like(x), 0.1)
         out[law] = state.thickness.reshape(nz, nx)[:, 2]
     print("  z (cm)   Mysels √(μz/ρgt) (µm)   lubrication law (µm)   ratio   paper Eq.15 (µm)")
     for k in (1, 3, 5, 10, 15, 20, 25):

@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from typing import Iterable, Iterator
 
 import numpy as np
 
@@ -73,8 +73,9 @@ class DayReport:
         return (f"{self.simulated_s:.0f} simulated s: {self.bubbles} bubbles, {self.films} films "
                 f"({self.films_after_first_dry} after first dry), {self.refills} refills; first dry {dry}, "
                 f"dry {self.dry_s:.1f} s in all, longest dry {self.longest_dry_s:.1f} s, dry at end "
-                f"{'YES' if self.dry_at_end else 'no'}; a film on the tool {100.0 * self.film_frames / max(self.frames, 1):.0f} % of "
-                f"the time, longest without one {self.longest_without_film_s:.1f} s; lowest level {self.min_level:.2f}")
+                f"{'YES' if self.dry_at_end else 'no'}; "
+                f"a film on the tool {100.0 * self.film_frames / max(self.frames, 1):.0f} % of the time, "
+                f"longest without one {self.longest_without_film_s:.1f} s; lowest level {self.min_level:.2f}")
 
 
 def run_day(sim: Simulation, controls: Iterable[Control]) -> DayReport:

@@ -13,10 +13,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2 import Reader
 
-from conftest import REPO
-
 from bubble_ros.io.bags import METADATA_FILE, BagReader, BagWriter, default_typestore
 from bubble_ros.nodes import qos
+from conftest import REPO
 
 T = default_typestore().types
 INFINITE = {"sec": 9223372036, "nsec": 854775807}  # rmw's RMW_DURATION_INFINITE as rosbag2 writes it
@@ -92,9 +91,10 @@ def _spin(executor, predicate, timeout_s: float) -> bool:
 def test_recorder_asks_for_what_the_publishers_offer_and_records_it(ros_domain, tmp_path):
     """A reliable skeleton publisher gets a reliable recorder subscription (no message lost); a latched topic
     published before the recorder subscribed still arrives; metadata.yaml names both offers."""
-    from bubble_ros.nodes.bag_recorder import BagRecorderNode
     from bubble_ros_msgs.msg import Skeleton
     from std_msgs.msg import String
+
+    from bubble_ros.nodes.bag_recorder import BagRecorderNode
 
     bag = tmp_path / "rec"
     context = rclpy.Context()
@@ -135,8 +135,9 @@ def test_recorder_asks_for_what_the_publishers_offer_and_records_it(ros_domain, 
 def test_a_default_qos_subscriber_receives_the_skeleton_publishers_skeletons(ros_domain):
     """REP-2003: the driver offers reliable, so a subscriber with default QoS (reliable) matches; the
     stabilizer's sensor-data (best-effort) subscription matches it too."""
-    from bubble_ros.nodes.skeleton_publisher import SkeletonPublisherNode
     from bubble_ros_msgs.msg import Skeleton
+
+    from bubble_ros.nodes.skeleton_publisher import SkeletonPublisherNode
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain)

@@ -13,12 +13,12 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
-
-from conftest import BIN, REPO, wait_until
+from rosbags.rosbag2.errors import ReaderError
 
 from bubble_ros.io import mcap_live
 from bubble_ros.io.bags import METADATA_FILE, BagReader, BagWriter, Skip, Split, default_typestore
 from bubble_ros.io.errors import BagError
+from conftest import BIN, REPO, wait_until
 
 T = default_typestore().types
 FLUSH_S = 0.5
@@ -28,6 +28,20 @@ def tick(i: int, pad: int = 40):
     """A small message whose frame_id numbers it."""
     return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=i),
                                     frame_id=f"{i:08d}" + "x" * pad)
+
+
+def polled_counts(bag: Path, tries: int = 5) -> tuple[int, int]:
+    """plain_counts of a bag being written: a read can overlap a pwrite still in progress (Linux does not make a
+    concurrent read see a write whole), so a torn read is retried; the bytes on disk after any finished write
+    (and after a SIGKILL, which never stops a write half-way) always read whole, as the rest of the test checks."""
+    for attempt in range(tries):
+        try:
+            return plain_counts(bag)
+        except ReaderError:
+            if attempt == tries - 1:
+                raise
+            time.sleep(0.05)
+    raise AssertionError("unreachable")
 
 
 def plain_counts(bag: Path) -> tuple[int, int]:
@@ -131,7 +145,7 @@ def test_killed_recorder_bag_opens_in_plain_readers_at_every_moment(node_procs, 
     deadline = time.monotonic() + 120.0
     while time.monotonic() < deadline:  # the folder never lacks metadata.yaml and always opens; counts only grow
         assert (bag / METADATA_FILE).is_file()
-        by_rosbags, by_mcap = plain_counts(bag)
+        by_rosbags, by_mcap = polled_counts(bag)
         assert by_rosbags >= previous and by_mcap >= by_rosbags, (polls, previous, by_rosbags, by_mcap)
         previous = by_rosbags
         polls += 1
@@ -333,7 +347,8 @@ def test_recorder_diagnostics_say_stalled_and_write_errors(ros_domain, tmp_path,
         rclpy.shutdown(context=context)
     statuses = [r.status[0] for r in reports]
     levels = [s.level[0] if isinstance(s.level, bytes) else int(s.level) for s in statuses]
-    assert levels == [Level.OK, Level.WARN, Level.ERROR], [(lv, s.message) for lv, s in zip(levels, statuses)]
+    assert levels == [Level.OK, Level.WARN, Level.ERROR], [
+        (lv, s.message) for lv, s in zip(levels, statuses, strict=True)]
     assert "recording stalled" in statuses[1].message and "write errors" in statuses[2].message
     values = conv.diagnostics_values(reports[-1])["bubble_ros/bag_recorder"]
     assert values["file"] == "rec_0.mcap" and float(values["file_mb"]) > 0 and int(values["write_errors"]) >= 1

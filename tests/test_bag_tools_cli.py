@@ -9,9 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import BIN, REPO
-
 from bubble_ros.io.bags import METADATA_FILE, BagWriter, default_typestore
+from conftest import BIN, REPO
 
 T = default_typestore().types
 SKELETON_BAG = REPO / "bags" / "straight"  # skeletons and ground truth only, as bubble_make_bags writes them

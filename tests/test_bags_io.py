@@ -13,8 +13,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bubble_ros.io.bags import (METADATA_FILE, BagMessage, BagReader, BagWriter, Compression, Skip,
-                                bubble_msgtypes, build_typestore, default_typestore, msg_directory, reindex)
+from bubble_ros.io.bags import (
+    METADATA_FILE,
+    BagMessage,
+    BagReader,
+    BagWriter,
+    Compression,
+    Skip,
+    bubble_msgtypes,
+    build_typestore,
+    default_typestore,
+    msg_directory,
+    reindex,
+)
 from bubble_ros.io.errors import BagError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -28,8 +39,11 @@ def header(stamp_ns: int, frame: str = "world"):
 
 
 def wand(rng: np.random.Generator, tracked: bool):
-    point = lambda: T["geometry_msgs/msg/Point"](x=float(rng.normal()), y=float(rng.normal()), z=float(rng.normal()))
-    pose = T["geometry_msgs/msg/Pose"](position=point(), orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+    def point():
+        return T["geometry_msgs/msg/Point"](x=float(rng.normal()), y=float(rng.normal()), z=float(rng.normal()))
+
+    identity = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+    pose = T["geometry_msgs/msg/Pose"](position=point(), orientation=identity)
     return T["bubble_ros_msgs/msg/Wand"](pose=pose, velocity=T["geometry_msgs/msg/Vector3"](x=1.0, y=2.0, z=3.0),
                                          raw_position=point(), smoothed_position=point(), tracked=tracked)
 
@@ -38,7 +52,10 @@ def sample_messages(stamp_ns: int, seed: int = 0) -> dict[str, object]:
     """One message of every bubble_ros type, arrays filled with random numpy data."""
     rng = np.random.default_rng(seed)
     n, f, d = 50, 2, 7
-    f32 = lambda size: rng.normal(size=size).astype(np.float32)
+
+    def f32(size: int) -> np.ndarray:
+        return rng.normal(size=size).astype(np.float32)
+
     return {
         "bubble_ros_msgs/msg/Skeleton": T["bubble_ros_msgs/msg/Skeleton"](
             header=header(stamp_ns, "kinect"), body_id=3, joint_names=["wrist_left", "wrist_right", "head"],
@@ -69,7 +86,7 @@ def assert_same(a: object, b: object) -> None:
             assert_same(getattr(a, name), getattr(b, name))
     elif isinstance(a, list):
         assert len(a) == len(b)
-        for x, y in zip(a, b):
+        for x, y in zip(a, b, strict=True):
             assert_same(x, y)
     else:
         assert a == b
@@ -111,7 +128,7 @@ def test_round_trip_every_message_type(tmp_path, compression):
     reader = BagReader(bag)
     got = list(reader.decoded())
     assert [(t, m, s) for t, m, s, _ in got] == [(t, m, s) for t, m, s, _ in written]
-    for (_, _, _, a), (_, _, _, b) in zip(written, got):
+    for (_, _, _, a), (_, _, _, b) in zip(written, got, strict=True):
         assert_same(a, b)
     assert not reader.recovered and sum(reader.counters.values()) == 0
     assert sorted(reader.topics().values()) == sorted(bubble_msgtypes())
@@ -173,7 +190,8 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
         if child.poll() is None:
             child.kill()
     assert child.returncode == -signal.SIGKILL
-    history = [(int(c), float(t)) for c, t in (line.split() for line in progress.read_text().splitlines() if " " in line)]
+    lines = [line.split() for line in progress.read_text().splitlines() if " " in line]
+    history = [(int(c), float(t)) for c, t in lines]
     safe = max(count for count, at in history if at <= killed_at - 1.0)
     assert (bag / METADATA_FILE).exists()  # rewritten with every flush (plain readers open a killed bag)
 
@@ -245,7 +263,8 @@ def test_corrupted_files_raise(tmp_path):
     sqlite.write_bytes(b"SQLite format 3\x00")
     with pytest.raises(BagError, match="only MCAP"):
         BagReader(sqlite)
-    (bag / METADATA_FILE).write_text("rosbag2_bagfile_information: {storage_identifier: sqlite3, relative_file_paths: [a.db3]}")
+    (bag / METADATA_FILE).write_text(
+        "rosbag2_bagfile_information: {storage_identifier: sqlite3, relative_file_paths: [a.db3]}")
     with pytest.raises(BagError, match="sqlite3"):
         BagReader(bag)
 
@@ -306,8 +325,8 @@ def test_writer_rejects_bad_calls(tmp_path):
 
 
 def test_rclpy_cdr_matches_rosbags():
-    import rclpy.serialization as serialization
     import diagnostic_msgs.msg as diagnostic_msgs
+    import rclpy.serialization as serialization
     msg = diagnostic_msgs.DiagnosticArray()
     msg.header.frame_id = "sim"
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345

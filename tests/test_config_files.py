@@ -7,7 +7,7 @@ from bubble_ros.input.stabilizer import StabilizerConfig
 from bubble_ros.paths import data_path
 
 NODE_ONLY = {"frame_id", "hold_after_s", "hold_rate_hz", "diagnostics_period_s", "max_rate_hz", "input_timeout_s",
-             "no_visitor_s"}
+             "no_visitor_s", "camera_frame_id"}
 
 
 def test_stabilizer_yaml_lists_every_config_field_with_its_default():

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from _effect_meshes import barycentric_areas, disc, grid, icosphere, model_from_mesh, state_for
 from bubble_ros.core.effects import air_drag, air_inflow, air_pressure, air_transfer
 from bubble_ros.core.errors import FilmError
+from bubble_ros.core.integrate import relaxed_euler
 from bubble_ros.core.model import Control, FilmState
 
 
@@ -35,7 +35,7 @@ def _force(effect, model, state, control, h=0.02):
 def _air(effect, model, state, control, dt=0.02):
     """The air velocity an effect's per-frame work writes (state.air_velocity starts at zero)."""
     state.air_velocity = np.zeros((model.n_particles, 3))
-    effect.frame(model, state, control, dt)
+    effect.frame(model, state, control, np.zeros_like(state.x), dt)
     f = _force(effect, model, state, control)
     assert np.all(f == 0.0)                                  # the air effects add no force of their own
     assert np.all(np.isfinite(state.air_velocity))
@@ -285,8 +285,13 @@ def _drag_setup(thickness=1e-6):
 
 
 def _drag_substep(effect, model, state, control, h):
-    f = _force(effect, model, state, control, h)
-    state.v += h * f * model.inv_mass[:, None]
+    """One substep of the drag alone: its per-frame targets, then the integrator's exact relaxation."""
+    effect.frame(model, state, control, np.zeros_like(state.x), h)
+    r = effect.relaxation()
+    x = state.x.copy()
+    relaxed_euler(state.x, state.v, np.zeros_like(state.x), model.inv_mass, h, r.target, r.normal, r.quadratic,
+                  r.active, float(np.exp(-r.rate * h)))
+    state.x[:] = x
 
 
 def test_pressure_drag_is_the_exact_quadratic_law_and_never_overshoots_the_air():

@@ -7,7 +7,7 @@ sharing no edge; the crack burned one, the other kept the film BURSTING and the 
 from __future__ import annotations
 
 import dataclasses
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import pytest

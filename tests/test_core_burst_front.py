@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.interpolate import LinearNDInterpolator
 
 from _effect_meshes import model_from_mesh
+from bubble_ros.apps.accuracy_cases import circular_wire, front_speeds
 from bubble_ros.core import tools
 from bubble_ros.core.effects import bursting
 from bubble_ros.core.model import Control
@@ -19,13 +19,8 @@ FIT_RANGE = (0.15, 0.40)                 # m from the ignition point: past the p
 H = 1e-3                                 # s per substep: the front crosses about one lattice spacing
 
 
-def _circular_wire(points: int = 64, radius: float = RADIUS, height: float = 1.0) -> np.ndarray:
-    a = 2.0 * np.pi * np.arange(points) / points
-    return np.column_stack([radius * np.cos(a), radius * np.sin(a), np.full(points, height)])
-
-
 def _film(particles: int):
-    wire = _circular_wire()
+    wire = circular_wire(radius=RADIUS)
     model, state = tools.build_film_model(wire, tools.ToolParams(particles=particles, thickness0=THICKNESS))
     centre, axes, _ = tools.loop_plane(wire)     # film_mesh lays the lattice rows along axes[0]
     return model, state, centre, axes
@@ -51,29 +46,12 @@ def _run_front(model, state, centre, compact_every: int | None = None):
             effect.remap(index)
             effect.rebuild(model)
         alive_before = state.alive.copy()
-        effect.apply(model, state, Control(), np.zeros_like(state.x), H)
+        effect.frame(model, state, Control(), np.zeros_like(state.x), H)
         died = alive_before & ~state.alive
         arrival[original[died]] = effect.ignite_time[died]
         state.time += H
         k += 1
     return arrival, effect
-
-
-def _speed_by_direction(x, arrival, centre, axes, origin):
-    """Front speed along each direction: slope of a line fitted to T(r), T linearly interpolated on the film."""
-    p = (x - centre) @ axes.T
-    o = (origin - centre) @ axes.T
-    ok = np.isfinite(arrival)
-    interp = LinearNDInterpolator(p[ok], arrival[ok])
-    r = np.linspace(*FIT_RANGE, 26)
-    speeds = []
-    for deg in DIRECTIONS:
-        th = np.radians(deg)
-        q = o + r[:, None] * np.array([np.cos(th), np.sin(th)])
-        t = interp(q)
-        assert np.all(np.isfinite(t)), deg
-        speeds.append(1.0 / np.polyfit(r, t, 1)[0])
-    return np.array(speeds)
 
 
 def _ratios(particles: int, compact_every: int | None = None) -> tuple[np.ndarray, int]:
@@ -82,7 +60,8 @@ def _ratios(particles: int, compact_every: int | None = None) -> tuple[np.ndarra
     x = state.x.copy()
     arrival, effect = _run_front(model, state, centre, compact_every)
     origin = x[np.argmin(arrival)]
-    speeds = _speed_by_direction(x, arrival, centre, axes, origin)
+    speeds = front_speeds(x, arrival, centre, axes, origin, DIRECTIONS, FIT_RANGE)
+    assert np.all(np.isfinite(speeds)), dict(zip(DIRECTIONS.tolist(), speeds.tolist(), strict=True))
     return speeds / bursting.rim_speed(GAMMA, THICKNESS), effect.pass_cap_hits
 
 
@@ -90,14 +69,16 @@ def _ratios(particles: int, compact_every: int | None = None) -> tuple[np.ndarra
 def test_front_is_isotropic_at_taylor_culick_speed(particles):
     # edge-only timing gave 1.0 along the lattice rows (0°, 60°) and 0.866 at 30° and 90°
     ratios, cap_hits = _ratios(particles)
-    assert np.all(np.abs(ratios - 1.0) < 0.05), dict(zip(DIRECTIONS.tolist(), np.round(ratios, 4).tolist()))
+    by_direction = dict(zip(DIRECTIONS.tolist(), np.round(ratios, 4).tolist(), strict=True))
+    assert np.all(np.abs(ratios - 1.0) < 0.05), by_direction
     assert cap_hits == 0
 
 
 def test_front_stays_isotropic_when_the_simulator_compacts_every_frame():
     # 20 substeps of 1 ms = one 0.02 s frame: burned particles (and their triangles) vanish once per frame
     ratios, cap_hits = _ratios(3000, compact_every=20)
-    assert np.all(np.abs(ratios - 1.0) < 0.05), dict(zip(DIRECTIONS.tolist(), np.round(ratios, 4).tolist()))
+    by_direction = dict(zip(DIRECTIONS.tolist(), np.round(ratios, 4).tolist(), strict=True))
+    assert np.all(np.abs(ratios - 1.0) < 0.05), by_direction
     assert cap_hits == 0
 
 
@@ -171,7 +152,7 @@ def test_front_stops_at_a_cut_of_dead_particles():
     effect.ignite(np.array([np.argmin(np.linalg.norm(p - [-0.25, 0.0], axis=1))]), 0.0)
     t_stop = 3.0 * RADIUS / bursting.rim_speed(GAMMA, THICKNESS)   # the far side of its half is < 0.8 m away
     while state.time < t_stop:
-        effect.apply(model, state, Control(), np.zeros_like(state.x), H)
+        effect.frame(model, state, Control(), np.zeros_like(state.x), H)
         state.time += H
     assert not state.alive[left].any()             # the crack ran through its own half ...
     assert state.alive[right].all()                # ... and not past the cut

@@ -24,7 +24,7 @@ def _burst_history(e: float, h: float = 2e-4, radius: float = 0.2, rings: int = 
     forces = np.zeros_like(x)
     times, radii = [], []
     while state.alive.any() and state.time < 1.0:
-        effect.apply(model, state, Control(), forces, h)
+        effect.frame(model, state, Control(), forces, h)
         state.time += h
         times.append(state.time)
         radii.append(np.sqrt(area[~state.alive].sum() / np.pi))
@@ -48,12 +48,12 @@ def test_thick_film_does_not_burst_and_thin_spot_starts_a_crack():
     effect = bursting.build({"lambda_thi": 30.0}, model)
     forces = np.zeros_like(x)
     for _ in range(20):
-        effect.apply(model, state, Control(), forces, 1e-3)
+        effect.frame(model, state, Control(), forces, 1e-3)
         state.time += 1e-3
     assert state.alive.all()
     assert state.film_state[0] == FilmState.ATTACHED
     state.thickness[5] = 25e-9          # below λ_thi = 30 nm
-    effect.apply(model, state, Control(), forces, 1e-3)
+    effect.frame(model, state, Control(), forces, 1e-3)
     assert not state.alive[5]
     assert state.film_state[0] == FilmState.BURSTING
     assert np.all(forces == 0.0)
@@ -94,7 +94,7 @@ def test_crack_continues_after_compaction_without_remap():
     forces = np.zeros_like(x)
     h = 5e-4
     for _ in range(10):
-        effect.apply(model, state, Control(), forces, h)
+        effect.frame(model, state, Control(), forces, h)
         state.time += h
     keep = np.flatnonzero(state.alive)
     new_index = -np.ones(len(x), dtype=np.int64)
@@ -107,7 +107,7 @@ def test_crack_continues_after_compaction_without_remap():
     effect.rebuild(model2)
     n_before = int((~state2.alive).sum())
     for _ in range(10):
-        effect.apply(model2, state2, Control(), np.zeros_like(state2.x), h)
+        effect.frame(model2, state2, Control(), np.zeros_like(state2.x), h)
         state2.time += h
     assert int((~state2.alive).sum()) > n_before + 20
 
@@ -144,7 +144,7 @@ def test_remap_carries_a_running_crack_through_compaction_exactly():
                 original = original[keep]
                 effect.remap(new_index)
                 effect.rebuild(model)
-            effect.apply(model, state, Control(), np.zeros_like(state.x), h)
+            effect.frame(model, state, Control(), np.zeros_like(state.x), h)
             state.time += h
         return set(original[state.alive].tolist())
 

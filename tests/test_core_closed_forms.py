@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 from scipy.special import j0
 
+from _effect_meshes import icosphere
+from bubble_ros.apps import accuracy_cases
+from bubble_ros.apps.accuracy_cases import membrane_f01
 from bubble_ros.core.effects import area_tension, surface_tension as st
 from bubble_ros.core.integrate import substep_plan, symplectic_euler
-from _effect_meshes import icosphere
-from film_mesh_builders import (  # noqa: F401 (one_numba_thread is an autouse fixture)
-    RHO_WATER, disc_film, make_model, make_state, one_numba_thread)
+from film_mesh_builders import RHO_WATER, disc_film, make_model, make_state, one_numba_thread  # noqa: F401 (one_numba_thread is an autouse fixture)
 
 GAMMA = 0.03
 THICKNESS = 1e-6
@@ -19,16 +20,14 @@ J01 = 2.4048
 
 def fundamental_hz() -> float:
     """Vacuum f_01 = j_01/(2 pi a) sqrt(2 gamma/(rho e)): 59.3 Hz for a = 5 cm, e = 1 um."""
-    return J01 / (2 * np.pi * RADIUS) * np.sqrt(2 * GAMMA / (RHO_WATER * THICKNESS))
+    return membrane_f01(RADIUS, THICKNESS, GAMMA)
 
 
 def measured_hz(z: np.ndarray, h: float) -> float:
     """Frequency from upward zero crossings (linearly interpolated) of a sampled signal."""
-    t = np.arange(len(z)) * h
-    up = np.nonzero((z[:-1] < 0) & (z[1:] >= 0))[0]
-    crossings = t[up] - z[up] * h / (z[up + 1] - z[up])
-    assert len(crossings) >= 3
-    return (len(crossings) - 1) / (crossings[-1] - crossings[0])
+    hz = accuracy_cases.measured_hz(z, np.arange(len(z)) * h)
+    assert np.isfinite(hz)                                  # at least 3 upward crossings
+    return hz
 
 
 def pretensioned_springs(model, x):

@@ -52,8 +52,8 @@ def test_fast_impact_requests_a_burst_and_bursting_follows():
     assert coll.burst_requests.all()
     assert np.all(f[n:, 2] > f[:n, 2])                     # damping resists the approach
     burst = bursting.build({}, model)
-    bursting.link({"bursting": burst, "collisions": coll})
-    burst.apply(model, state, Control(), np.zeros_like(state.x), 1e-3)
+    burst.link({"bursting": burst, "collisions": coll})
+    burst.frame(model, state, Control(), np.zeros_like(state.x), 1e-3)
     assert not state.alive.any()
     assert np.all(state.film_state == FilmState.BURSTING)
 
@@ -128,7 +128,7 @@ def test_contacts_that_appear_later_are_found_and_the_list_is_reused():
     gap = state.x[n, 2] - state.x[0, 2]
     steps = 60
     seen = False
-    for k in range(steps):                                  # lower the upper film through the contact distance
+    for _ in range(steps):                                  # lower the upper film through the contact distance
         state.x[n:, 2] -= (gap - 0.5 * d_c) / steps
         f = _apply(effect, model, state)
         now_close = state.x[n, 2] - state.x[0, 2] < d_c

@@ -2,10 +2,8 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 import bubble_ros.core.integrate  # noqa: F401
-
 from bubble_ros.core.model import Control, FilmState  # noqa: E402
 from bubble_ros.core.scene import InputSource, load_scene  # noqa: E402
 from bubble_ros.core.simulation import Simulation  # noqa: E402

@@ -3,8 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from _effect_meshes import barycentric_areas, grid, icosphere, model_from_mesh, state_for
 from bubble_ros.core.effects import drainage
@@ -17,7 +16,7 @@ MU, RHO, G = 1e-3, 1000.0, 9.81
 def _run(effect, model, state, steps: int, h: float) -> None:
     f = np.zeros_like(state.x)
     for _ in range(steps):
-        effect.apply(model, state, Control(), f, h)
+        effect.frame(model, state, Control(), f, h)
         state.time += h
     assert np.all(f == 0.0)                  # exact: drainage never writes forces
 

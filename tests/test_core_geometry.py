@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
-from bubble_ros.core.geometry import (cotangent_area_gradient, enclosed_volume, film_volumes, triangle_areas,
-                                      update_thickness, vertex_normals, voronoi_areas)
+from bubble_ros.core.geometry import (
+    cotangent_area_gradient,
+    enclosed_volume,
+    film_volumes,
+    triangle_areas,
+    update_thickness,
+    vertex_normals,
+    voronoi_areas,
+)
 from bubble_ros.core.model import FilmState, State
 from bubble_ros.core.topology import compact, edges_of, make_model, vertex_triangle_csr
 

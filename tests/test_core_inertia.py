@@ -7,11 +7,12 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st_
 from scipy.special import j0, j1
 
 from bubble_ros.core.effects import surface_tension as st
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.inertia import AIR_DENSITY, HEX_SPACING, air_loaded_inv_mass, air_mass
+from bubble_ros.core.inertia import AIR_DENSITY, HEX_SPACING, air_loaded_inv_mass, air_mass, reload_air_inertia
 from bubble_ros.core.integrate import substep_plan, symplectic_euler
 from film_mesh_builders import RHO_WATER, barycentric_areas, disc_film, make_model, make_state, one_numba_thread  # noqa: F401
 from test_core_closed_forms import GAMMA, RADIUS, THICKNESS, measured_hz, pretensioned_springs
@@ -107,5 +108,80 @@ def test_simulation_uses_air_inertia_but_film_weight(tmp_path):
     assert np.all(m.mass[free] * m.inv_mass[free] < 0.5)              # a 1 um film: air outweighs the water
     f = np.zeros_like(s.x)
     gravity = dict(sim.effects)["gravity"]
-    gravity.apply(m, s, None, f, 0.0)
+    gravity.frame(m, s, None, f, 0.0)
     np.testing.assert_allclose(f[free, 2], -9.81 * m.mass[free], rtol=1e-12)
+
+
+def _kinetic(inv_mass: np.ndarray, v: np.ndarray) -> np.ndarray:
+    free = inv_mass > 0
+    return np.where(free, 0.5 * np.einsum("ij,ij->i", v, v) / np.where(free, inv_mass, 1.0), 0.0)
+
+
+SPEEDS = st_.integers(-500, 500).map(lambda c: c / 100)     # m/s, no subnormals
+
+
+@settings(max_examples=60, deadline=None)
+@given(st_.lists(st_.tuples(st_.floats(1e-6, 1e-2), st_.floats(0.02, 50.0), SPEEDS), min_size=1, max_size=12),
+       st_.sampled_from([0.0, 20.0]))
+def test_reloading_the_air_never_adds_kinetic_energy(rows, k):
+    """Area a -> a·g per frame: an air-loaded particle that gets heavier keeps its momentum (air taken on at
+    rest), one that gets lighter keeps its velocity (air shed at its speed); neither raises ½ m_eff v²."""
+    area0 = np.array([r[0] for r in rows])
+    area1 = area0 * np.array([r[1] for r in rows])
+    v = np.outer(np.array([r[2] for r in rows]), [0.3, -0.5, 0.8])
+    mass = RHO_WATER * 1e-6 * area0                                  # a 1 um film
+    inv = air_loaded_inv_mass(mass, 1.0 / mass, area0, k)
+    before_p, before_e = v / inv[:, None], _kinetic(inv, v)
+    v0 = v.copy()
+    reload_air_inertia(mass, inv, area1, v, k)
+    np.testing.assert_array_equal(inv, air_loaded_inv_mass(mass, 1.0 / mass, area1, k))   # the same inertia
+    assert np.all(_kinetic(inv, v) <= before_e * (1 + 1e-12))
+    grew = area1 > area0
+    np.testing.assert_allclose((v / inv[:, None])[grew], before_p[grew], rtol=1e-12, atol=0.0)
+    np.testing.assert_array_equal(v[~grew], v0[~grew])
+
+
+def test_reload_keeps_kinematic_and_air_free_particles_at_their_speed():
+    """Kinematic particles (inv_mass 0) keep 0 and their velocity; a particle whose air the topology code dropped
+    (inv_mass = 1/m exactly: new, freed at pinch-off, refilled seam) gets its air back at its speed."""
+    mass = np.full(3, 1e-7)
+    inv = np.array([0.0, 1.0 / mass[1], 0.5 / mass[2]])
+    v = np.ones((3, 3))
+    reload_air_inertia(mass, inv, np.full(3, 1e-4), v, 0.0)
+    assert inv[0] == 0.0
+    np.testing.assert_array_equal(v[:2], 1.0)
+    assert np.all(v[2] < 1.0)
+    with pytest.raises(FilmError, match="must match"):
+        reload_air_inertia(mass, inv, np.full(2, 1e-4), v, 0.0)
+    with pytest.raises(FilmError, match="float64"):
+        reload_air_inertia(mass, inv.astype(np.float32), np.full(3, 1e-4), v, 0.0)
+
+
+def test_straight_gesture_with_air_inertia_stays_on_the_wire():
+    """fig8's `straight` gesture at 300 particles with the air-loaded inertia and no pressure drag (which relaxes
+    the normal motion to the air and so hid the pump): holding v while the inertia grew pumped energy into the
+    stretching patches (½ Δm v² per frame, 20 % of the film's kinetic energy per frame at t = 3.6 s), the film
+    tore and the guard burst it at t ≈ 3.9 s with particles at 5.3 m/s behind a 0.9 m/s wand. Now: no redo, no
+    burst, the film no faster than 3 × the wand."""
+    from bubble_ros.apps.render_scenes import wand_controls
+    from bubble_ros.core.driver import SimulationDriver
+    from bubble_ros.core.scene import load_scene
+    from bubble_ros.core.simulation import Simulation
+    scene = load_scene("fig8")
+    effects = {**scene.effects, "air_drag": {**dict(scene.effects["air_drag"]), "drag_coefficient": 0.0}}
+    scene = dataclasses.replace(scene, tool=dataclasses.replace(scene.tool, particles=300, air_mass=True),
+                                input=dataclasses.replace(scene.input, duration_s=4.5), effects=effects)
+    sim = Simulation(scene)
+    driver = SimulationDriver(sim)
+    film_speed = wand_speed = 0.0
+    for stamp, control, _ in wand_controls(scene):
+        if driver.on_control(stamp, control) is None:
+            continue
+        free = (sim.model.inv_mass > 0) & sim.state.alive
+        film_speed = max(film_speed, float(np.linalg.norm(sim.state.v[free], axis=1).max()))
+        wand_speed = max(wand_speed, float(np.linalg.norm(control.left_velocity)),
+                         float(np.linalg.norm(control.right_velocity)))
+    assert sim.time > 4.0
+    assert sim.counters["guard_frames_redone"] == 0 and sim.counters["guard_films_burst"] == 0
+    assert np.all(np.isfinite(sim.state.x)) and np.all(np.isfinite(sim.state.v))
+    assert wand_speed > 0.5 and film_speed < 3.0 * wand_speed

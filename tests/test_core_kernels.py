@@ -4,13 +4,22 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st_
 
 from bubble_ros.core.effects import area_tension, surface_tension as st
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.integrate import (DEFAULT_MAX_SUBSTEPS, Integrator, advance_frame, implicit_euler,
-                                       max_stable_step, substep_plan, substeps_for, symplectic_euler)
+from bubble_ros.core.integrate import (
+    DEFAULT_MAX_SUBSTEPS,
+    Integrator,
+    advance_frame,
+    implicit_euler,
+    max_stable_step,
+    substep_plan,
+    substeps_for,
+    symplectic_euler,
+)
 from bubble_ros.core.model import Control
-from film_mesh_builders import one_numba_thread, grid_film, make_model, make_state  # noqa: F401 (one_numba_thread is an autouse fixture)
+from film_mesh_builders import grid_film, make_model, make_state, one_numba_thread  # noqa: F401 (one_numba_thread is an autouse fixture)
 
 
 @pytest.fixture(scope="module")
@@ -326,6 +335,38 @@ def test_gershgorin_bound_covers_the_true_highest_frequency(effect):
     w = np.repeat(model.inv_mass, 3)[free]
     true = np.abs(np.linalg.eigvals(w[:, None] * K)).max()
     assert true <= bound <= 6.0 * true
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(seed=st_.integers(0, 2**31 - 1), rest_scale=st_.floats(0.3, 2.0), stretch=st_.floats(0.7, 1.3),
+       bump=st_.floats(0.0, 5e-3))
+def test_block_gershgorin_bound_covers_the_true_highest_frequency_stretched_or_compressed(seed, rest_scale,
+                                                                                         stretch, bump):
+    """The block bound (exact diagonal blocks, signed geometric stiffness) stays above the true λ_max of M⁻¹K for
+    stretched and compressed springs, and never above the scalar Gershgorin bound 2 Σ_j E max(1, |g|)."""
+    x, tri, border = grid_film(n=6, size=0.05, jitter=0.3, seed=seed % 1000)
+    model = make_model(x, tri, border)
+    rng = np.random.default_rng(seed)
+    y = np.ascontiguousarray(x * stretch)
+    y[:, 2] = rng.normal(0.0, bump + 1e-9, size=len(x))
+    E = rng.uniform(0.05, 0.07, size=len(x))
+    rest = model.ring_rest * rest_scale
+
+    def forces(z):
+        f = np.zeros_like(z)
+        st.spring_forces(z, np.zeros_like(z), model.ring_ptr, model.ring_nbr, rest, E, 0.0, f)
+        return f
+
+    bound = st.spring_omega_sq(y, model.ring_ptr, model.ring_nbr, rest, E, model.inv_mass)
+    free = np.repeat(model.inv_mass > 0, 3)
+    K = numeric_stiffness(model, y, forces)[np.ix_(free, free)]
+    w = np.repeat(model.inv_mass, 3)[free]
+    true = np.abs(np.linalg.eigvals(w[:, None] * K)).max()
+    rows = np.repeat(np.arange(len(x)), np.diff(model.ring_ptr))
+    length = np.linalg.norm(y[model.ring_nbr] - y[rows], axis=1)
+    scalar = np.bincount(rows, weights=E[rows] * np.maximum(1.0, np.abs(length - rest) / length), minlength=len(x))
+    assert true <= bound * (1 + 1e-9)
+    assert bound <= (2.0 * model.inv_mass * scalar).max() * (1 + 1e-12)
 
 
 def test_coincident_vertices_and_degenerate_triangles_stay_finite():

@@ -2,9 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from bubble_ros.core import oracle
 
@@ -38,7 +36,7 @@ def test_disc_mesh_is_a_symmetric_valence_6_csr() -> None:
     assert 1800 < n < 2200
     assert np.all(valence[interior] == 6)
     rows = oracle.csr_rows(mesh.ring_ptr)
-    pairs = set(zip(rows.tolist(), mesh.ring_nbr.tolist()))
+    pairs = set(zip(rows.tolist(), mesh.ring_nbr.tolist(), strict=True))
     assert all((j, i) in pairs for i, j in pairs)
     assert mesh.n_springs * 2 == mesh.ring_nbr.shape[0]
     np.testing.assert_allclose(mesh.ring_rest, np.linalg.norm(mesh.x[mesh.ring_nbr] - mesh.x[rows], axis=1))
@@ -118,10 +116,9 @@ def test_numba_kernels_match_the_oracle_over_many_substeps() -> None:
 
 
 def test_surface_tension_effect_applies_the_oracle_forces() -> None:
+    import bubble_ros.apps.bench_film as bench
     import bubble_ros.core.effects.surface_tension as st_mod
     from bubble_ros.core.model import Control
-
-    import bubble_ros.apps.bench_film as bench
     p = bench.make_problem(1500, seed=3)
     model, state = bench.disc_model_state(p)
     effect = st_mod.build({}, model)

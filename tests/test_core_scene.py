@@ -7,8 +7,14 @@ import pytest
 import yaml
 
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.scene import (SCENES_DIR, InputSource, IntegratorKind, available_scenes, load_scene,
-                                   scene_from_mapping)
+from bubble_ros.core.scene import (
+    SCENES_DIR,
+    InputSource,
+    IntegratorKind,
+    available_scenes,
+    load_scene,
+    scene_from_mapping,
+)
 from bubble_ros.core.tools import ToolKind
 
 TABLE1 = {"fig10a": 9452, "fig10b": 9088, "fig10c": 9868, "fig10d": 9252, "fig10e": 16020, "fig10f": 13882,

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import bubble_ros.core.integrate  # noqa: F401
-
 from bubble_ros.core.effects import base  # noqa: E402
 from bubble_ros.core.errors import FilmError  # noqa: E402
 from bubble_ros.core.model import Control, FilmState  # noqa: E402
@@ -31,7 +30,7 @@ def _scene(effects=None, wind=(0.0, 0.0, 0.0), **tool):
 
 
 def _frames(sim, left_fn, right_fn, frames):
-    for i in range(frames):
+    for _ in range(frames):
         t = sim.time
         sim.step(Control(left=left_fn(t), right=right_fn(t)))
 
@@ -188,13 +187,10 @@ def test_an_effect_not_listed_is_never_imported():
 @pytest.mark.parametrize("name", available_scenes())
 def test_every_shipped_scene_builds_and_steps(name):
     scene = load_scene(name)
-    missing = scene.missing_effect_modules()
-    if missing:
-        pytest.skip(f"effect modules not written yet: {missing}")
     scene = dataclasses.replace(scene, tool=dataclasses.replace(scene.tool, particles=300))
     sim = Simulation(scene)
     left, right = np.array(scene.tool.left0), np.array(scene.tool.right0)
-    for i in range(3):
+    for _ in range(3):
         v = np.array([0.0, 0.5, 0.0])
         sim.step(Control(left=left + v * sim.time, right=right + v * sim.time, left_velocity=v, right_velocity=v))
     assert np.all(np.isfinite(sim.state.x)) and set(scene.effects) <= set(sim.timings)
@@ -215,7 +211,7 @@ def test_boundary_moves_within_the_frame_not_in_one_jump():
     sim.step(Control(left=LEFT0, right=RIGHT0))
     b = sim.model.boundary
     seen = []
-    effect = dict(sim.effects)["gravity"]
+    effect = dict(sim.effects)["surface_tension"]          # a per-substep effect sees every substep
     original = effect.apply
     effect.apply = lambda m, s, c, f, h: (seen.append(s.x[b[0]].copy()), original(m, s, c, f, h))
     sim.step(Control(left=LEFT0 + [0.0, 0.1, 0.0], right=RIGHT0 + [0.0, 0.1, 0.0]))
@@ -228,14 +224,15 @@ def test_solution_control_sequence_of_figure_9():
                             wind=(0.0, 1.0, 0.0)))
     mid = 0.5 * (LEFT0 + RIGHT0)
     sizes = []
-    for cycle in range(4):
+    for _ in range(4):
         k = sim.attached_film()
         if k is None:
             break
         sizes.append(int(sim.model.film_offsets[k + 1] - sim.model.film_offsets[k]))
         t0 = sim.time
-        half = lambda t: 0.5 * (RIGHT0 - LEFT0) * (1.0 - 0.95 * min(max((t - t0 - 0.55) / 0.2, 0.0), 1.0))  # noqa
-        _frames(sim, lambda t: mid - half(t), lambda t: mid + half(t), 40)
+        def half(t: float, t0: float = t0) -> np.ndarray:
+            return 0.5 * (RIGHT0 - LEFT0) * (1.0 - 0.95 * min(max((t - t0 - 0.55) / 0.2, 0.0), 1.0))
+        _frames(sim, lambda t, half=half: mid - half(t), lambda t, half=half: mid + half(t), 40)
         _frames(sim, lambda t: LEFT0, lambda t: RIGHT0, 16)
     assert sim.counters["bubbles"] == 3 and sim.attached_film() is None     # level 0.25 < min_solution
     assert sim.solution.level == pytest.approx(0.25)

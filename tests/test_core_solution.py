@@ -8,8 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from bubble_ros.core.driver import SimulationDriver
 from bubble_ros.core.errors import FilmError
@@ -134,7 +133,7 @@ def test_a_looping_day_never_stays_dry_with_the_shipped_trickle():
 
 def _copy(sim: Simulation) -> Simulation:
     """A deep copy of a simulation (its integrator module shared, not copied)."""
-    return copy.deepcopy(sim, {id(sim._integrate): sim._integrate})
+    return copy.deepcopy(sim)
 
 
 @pytest.fixture(scope="module")

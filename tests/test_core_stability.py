@@ -12,7 +12,15 @@ from scipy.linalg import eigh
 from bubble_ros.core.effects import area_tension, surface_tension as st
 from bubble_ros.core.integrate import implicit_euler, substep_plan
 from film_mesh_builders import (  # noqa: F401 (one_numba_thread is an autouse fixture)
-    barycentric_areas, disc_film, grid_film, make_model, make_state, one_numba_thread, run_frame, sliver_film)
+    barycentric_areas,
+    disc_film,
+    grid_film,
+    make_model,
+    make_state,
+    one_numba_thread,
+    run_frame,
+    sliver_film,
+)
 
 FRAME = 0.02
 

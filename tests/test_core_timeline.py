@@ -11,8 +11,7 @@ from enum import Enum
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from bubble_ros.core.driver import SimulationDriver
 from bubble_ros.core.errors import FilmError

@@ -36,7 +36,7 @@ def _ring_state(ring: Ring) -> tuple:
 
 
 def _same(a: tuple, b: tuple) -> bool:
-    return all(np.array_equal(x, y) for x, y in zip(a, b))
+    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
 def _ok_control(**overrides) -> Control:
@@ -264,7 +264,7 @@ def test_rope_at_rest_is_unchanged_by_the_limits(settled_rope):
 def test_wands_three_metres_apart_do_not_stretch_the_rope(rope):
     """Measured defect 2: before, wands 3 m apart stretched the top strand to 3.75x (max segment 3.84x)."""
     p = rope.params
-    for k in range(150):
+    for _ in range(150):
         rope.update(_ok_control(left=np.array([-1.5, 0.0, 1.3]), right=np.array([1.5, 0.0, 1.3])), DT)
         assert _stretch(rope).max() <= 1.0 + p.max_rope_stretch + STRETCH_TOL
         assert rope.tip_distance() <= rope.max_span * (1 + 1e-12)
@@ -368,7 +368,7 @@ def test_ring_centre_catches_up_at_max_tip_speed():
     ring = Ring(p)
     start = ring.center.copy()
     target = start + np.array([0.0, 0.0, 1.0])
-    for k in range(5):
+    for _ in range(5):
         was = ring.center.copy()
         ring.update(_ok_control(right=target, right_velocity=np.array([0.0, 0.0, 50.0])), DT)
         step = np.linalg.norm(ring.center - was)

@@ -6,8 +6,19 @@ import pytest
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control
-from bubble_ros.core.tools import (Ring, Rope, SolutionControl, ToolKind, ToolParams, boundary_parameters,
-                                   build_film_model, film_arrays, film_mesh, loop_plane, slerp_on_loop)
+from bubble_ros.core.tools import (
+    Ring,
+    Rope,
+    SolutionControl,
+    ToolKind,
+    ToolParams,
+    boundary_parameters,
+    build_film_model,
+    film_arrays,
+    film_mesh,
+    loop_plane,
+    slerp_on_loop,
+)
 from bubble_ros.core.topology import boundary_edge_count, edges_of
 
 
@@ -68,7 +79,7 @@ def test_csr_one_rings_are_consistent():
     n = model.n_particles
     rows = np.repeat(np.arange(n), np.diff(model.ring_ptr))
     assert model.ring_ptr[0] == 0 and model.ring_ptr[-1] == 2 * model.n_springs
-    pairs = set(zip(rows.tolist(), model.ring_nbr.tolist()))
+    pairs = set(zip(rows.tolist(), model.ring_nbr.tolist(), strict=True))
     assert all((j, i) in pairs for i, j in pairs)                        # symmetric
     s = model.ring_spring
     lo, hi = np.minimum(rows, model.ring_nbr), np.maximum(rows, model.ring_nbr)

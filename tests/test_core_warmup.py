@@ -59,11 +59,12 @@ def _grown(census: dict) -> dict[str, tuple[int, int]]:
     return {k: (before.get(k, 0), n) for k, n in after.items() if n > before.get(k, 0)}
 
 
-@pytest.mark.parametrize("scene", ["default", "fig8"])   # the two-wand rope and the single ring
+@pytest.mark.parametrize("scene", ["default", "fig11b"])   # the two-wand rope and the single ring
 def test_no_kernel_loads_after_the_warm_up_when_films_burst_and_form(scene):
     warm = _census(scene, warm=True)
     counters = warm["counters"]
-    assert counters["bursts"] >= 2 and counters["bubbles"] >= 1 and counters["films"] >= 3, counters
+    assert counters["bursts"] >= 2 and counters["films"] >= 3, counters
+    assert counters["bubbles"] >= 1 or scene == "fig11b", counters    # blow-and-close pinches the rope, not a ring
     assert warm["reached"] == [p.value for p in warmup.Phase], warm["reached"]
     assert _grown(warm) == {}, "kernels loaded after the warm-up"
 

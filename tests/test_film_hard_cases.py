@@ -14,9 +14,27 @@ from hypothesis import given, settings, strategies as hs
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.hard_cases import (
-    BAD_VALUES, CONTROL_VECTORS, CaseReport, HardCase, bad_values, blow_and_close_schedule, case_controls,
-    crossing, figure_eight, flick, is_bad_control, lost, prepare_scene, pull_apart, random_smooth, run_case,
-    scene_variant, sweep, teleport, tool_frame)
+    BAD_VALUES,
+    CONTROL_VECTORS,
+    CaseReport,
+    HardCase,
+    bad_values,
+    blow_and_close_schedule,
+    case_controls,
+    crossing,
+    figure_eight,
+    flick,
+    is_bad_control,
+    lost,
+    prepare_scene,
+    pull_apart,
+    random_smooth,
+    run_case,
+    scene_variant,
+    sweep,
+    teleport,
+    tool_frame,
+)
 from bubble_ros.core.model import Control
 from bubble_ros.core.scene import load_scene
 from bubble_ros.core.simulation import Simulation
@@ -61,7 +79,7 @@ def _parse(spec: str) -> tuple[HardCase, float]:
     return HardCase(name), float(speed or 0.5)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def report(scene: str, spec: str) -> CaseReport:
     """Run one case once per test session (several tests assert on the same run)."""
     case, speed = _parse(spec)
@@ -119,7 +137,7 @@ def test_smooth_gesture_velocities_are_the_derivative_of_positions(tool, make):
 def test_gestures_are_deterministic(tool):
     for case in HardCase:
         a, b = (_arrays(case_controls(case, tool, seed=3, duration=4.0)) for _ in range(2))
-        for x, y in zip(a, b):
+        for x, y in zip(a, b, strict=True):
             np.testing.assert_array_equal(x, y)
     pa, _, _ = _arrays(teleport(tool, seed=1))
     pb, _, _ = _arrays(teleport(tool, seed=2))

@@ -16,8 +16,7 @@ import contextlib
 import math
 import time
 from collections import Counter
-from pathlib import Path
-from typing import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 
 import numpy as np
 import pytest
@@ -29,6 +28,7 @@ from conftest import wait_until
 
 rclpy = pytest.importorskip("rclpy")
 
+from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, WandPair  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -37,7 +37,6 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from bubble_ros.nodes import qos  # noqa: E402
 from bubble_ros.nodes.runner import spin_until  # noqa: E402
-from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, WandPair  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -138,7 +137,8 @@ class Fuzzer:
                 header.stamp = Time(sec=0, nanosec=0)
                 return
             if kind == 3:  # nanosec out of [0, 1e9)
-                header.stamp = Time(sec=int(self.clock_ns // conv.NS_PER_S), nanosec=int(self.rng.integers(10**9, 2**32)))
+                header.stamp = Time(sec=int(self.clock_ns // conv.NS_PER_S),
+                                    nanosec=int(self.rng.integers(10**9, 2**32)))
                 return
             if kind == 4:
                 header.stamp = Time(sec=int(self.rng.integers(INT32_MIN, INT32_MAX)),
@@ -260,7 +260,8 @@ class Fuzzer:
             elif kind == 4:
                 generation = int(self.pick([0, UINT32_MAX]))
             else:
-                triangles = self.rng.integers(0, 2**32, int(self.rng.integers(0, 30_000)), dtype=np.uint64).astype(np.uint32)
+                size = int(self.rng.integers(0, 30_000))
+                triangles = self.rng.integers(0, 2**32, size, dtype=np.uint64).astype(np.uint32)
         msg.topology_generation, msg.vertex_count = generation, count
         msg.triangles = conv.uint32_field(triangles)
         self.vertex_count, self.generation = v, generation
@@ -292,7 +293,8 @@ class Fuzzer:
             if kind == 0:
                 fields[name] = self.poison(fields[name], 1.0)
             elif kind == 1:
-                fields[name] = np.resize(fields[name], max(0, self.length(fields[name].size) + int(self.pick([1, -1, 0]))))
+                size = self.length(fields[name].size) + int(self.pick([1, -1, 0]))
+                fields[name] = np.resize(fields[name], max(0, size))
             elif kind == 2:
                 offsets = self.rng.integers(0, 2**32, int(self.rng.integers(0, 5)), dtype=np.uint64)
             elif kind == 3:
@@ -341,8 +343,10 @@ class Fuzzer:
             values = []
             for _ in range(int(self.rng.integers(0, 6))):
                 number = self.pick(SPECIALS64)
-                value = self.pick([repr(float(number)), f"{self.rng.normal():.6g}", self.text(), str(int(self.rng.integers(-9, 9)))])
-                values.append(KeyValue(key=self.text() if self.chance(0.3) else f"k{self.rng.integers(20)}", value=value))
+                value = self.pick([repr(float(number)), f"{self.rng.normal():.6g}", self.text(),
+                                   str(int(self.rng.integers(-9, 9)))])
+                key = self.text() if self.chance(0.3) else f"k{self.rng.integers(20)}"
+                values.append(KeyValue(key=key, value=value))
             status.values = values
             msg.status.append(status)
         return msg
@@ -762,6 +766,7 @@ def test_transport_fuzz_leaves_stabilizer_and_simulator_publishing(node_procs, r
     from_stabilizer = [w for w in wands if w.body_id != fuzz_body]
     after = [w for w in wands[fuzzed_wands:] if w.body_id != fuzz_body]
     assert len(after) >= 30, f"{len(after)} wands after the fuzz\n" + stab.log()[-3000:]
-    assert len(meshes) - fuzzed_meshes >= 20, f"{len(meshes) - fuzzed_meshes} meshes after the fuzz\n" + sim.log()[-3000:]
+    after_meshes = len(meshes) - fuzzed_meshes
+    assert after_meshes >= 20, f"{after_meshes} meshes after the fuzz\n" + sim.log()[-3000:]
     bad = [p for m in meshes + from_stabilizer for p in nonfinite_fields(m)]   # during the fuzz too
     assert not bad, bad[:10]

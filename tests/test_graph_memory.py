@@ -128,12 +128,12 @@ def test_input_cannot_grow_the_entity_paths(tmp_path):
 @pytest.mark.ros
 def test_visualizer_restarts_into_new_files_and_reports_its_health(ros_domain, tmp_path):
     import rclpy
+    from bubble_ros_msgs.msg import Skeleton
     from rclpy.parameter import Parameter
 
     from bubble_ros.io import messages as conv
     from bubble_ros.nodes.health import Level
     from bubble_ros.nodes.visualizer import VisualizerNode
-    from bubble_ros_msgs.msg import Skeleton
 
     rrd = tmp_path / "out" / "bubble.rrd"
     context = rclpy.Context()
@@ -157,7 +157,8 @@ def test_visualizer_restarts_into_new_files_and_reports_its_health(ros_domain, t
     assert len(files) == 2 and rrd.resolve() == files[-1].resolve()
     statuses = [r.status[0] for r in reports]
     levels = [s.level[0] for s in statuses]
-    assert levels == [Level.OK, Level.WARN, Level.ERROR], [(lv, s.message) for lv, s in zip(levels, statuses)]
+    assert levels == [Level.OK, Level.WARN, Level.ERROR], [
+        (lv, s.message) for lv, s in zip(levels, statuses, strict=True)]
     assert "1 messages rejected" in statuses[1].message and "no film mesh shown" in statuses[2].message
     values = conv.diagnostics_values(reports[-1])["bubble_ros/visualizer"]
     assert values["rrd_file"] == str(files[0]) and int(values["rejected"]) == 1

@@ -1,19 +1,17 @@
 """The four executables as separate OS processes exchanging the custom messages (no launch)."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-
-from conftest import BIN, REPO, wait_until
-
 import rclpy as rclpy
+
 import bubble_ros.io.messages as conv
+from conftest import BIN, REPO
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 BAG = REPO / "bags" / "straight"
@@ -23,11 +21,11 @@ class Probe:
     """A test-side node (own context and domain) collecting wands and meshes."""
 
     def __init__(self, domain: int) -> None:
+        from bubble_ros_msgs.msg import FilmMesh, FilmTopology, WandPair
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
 
         from bubble_ros.nodes import qos
-        from bubble_ros_msgs.msg import FilmMesh, FilmTopology, WandPair
-        from diagnostic_msgs.msg import DiagnosticArray
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -137,6 +135,7 @@ def test_bag_drives_the_four_process_graph(node_procs, probe, tmp_path):
     for proc in (viz, stab, sim):
         assert proc.stop() == 0, proc.log()
     assert rrd.stat().st_size > 10_000
+    assert "camera pose from /tf_static" in viz.log(), viz.log_tail()  # the stabilizer's latched camera pose
 
 
 def test_wrong_parameter_stops_with_its_name_and_range(ros_domain):
@@ -184,7 +183,7 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
     expected = sorted((m.stamp_ns, 0 if m.topic == "/bubble/wands" else 1, m.data) for m in offline)
     n_wands = sum(1 for _, k, _ in expected if k == 0)
     last_stamp = offline[-1].stamp_ns
-    for attempt in range(2):  # best effort may drop a skeleton on a loaded machine: then run the graph again
+    for _attempt in range(2):  # best effort may drop a skeleton on a loaded machine: then run the graph again
         # lossless: every wand message is stepped (the live default steps to the newest and skips the rest).
         sim = node_procs("simulator", args=["--ros-args", "--params-file", str(REPO / "config" / "simulator.yaml")],
                          lossless=True)
@@ -198,7 +197,8 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
         probe.wands.clear()
         probe.meshes.clear()
         skel = node_procs("skeleton_publisher", source="bag", bag_path=str(bag), speed=0.5)
-        assert probe.spin_until(lambda: skel.proc.poll() is not None, 120) and skel.proc.returncode == 0, skel.log()
+        finished = probe.spin_until(lambda: skel.proc.poll() is not None, 120)  # noqa: B023 (called right here)
+        assert finished and skel.proc.returncode == 0, skel.log()
         # lossless: the simulator steps every queued wand; on a loaded machine that takes a while
         probe.spin_until(lambda: probe.meshes and conv.stamp_to_ns(probe.meshes[-1].header.stamp) >= last_stamp, 180)
         live = sorted(
@@ -214,7 +214,7 @@ def test_live_graph_equals_offline_replay(node_procs, probe, tmp_path):
         probe.spin_until(lambda: False, 1.0)
     assert complete, "a skeleton was dropped on the way in both runs (best-effort QoS)"
     assert [s for s, _, _ in live] == [s for s, _, _ in expected]
-    mismatched = [s for (s, _, a), (_, _, b) in zip(live, expected) if a != b]
+    mismatched = [s for (s, _, a), (_, _, b) in zip(live, expected, strict=True) if a != b]
     assert not mismatched, f"{len(mismatched)} of {len(live)} messages differ, first at {mismatched[0]} ns"
 
 
@@ -241,11 +241,11 @@ def test_killed_recorder_keeps_all_but_the_last_second(node_procs, probe, tmp_pa
 
 def test_markers_source_bridges_a_published_marker_array(node_procs, probe):
     """skeleton_publisher source=markers turns Azure Kinect body-tracking MarkerArrays into Skeletons."""
+    from bubble_ros_msgs.msg import Skeleton
     from builtin_interfaces.msg import Time
     from visualization_msgs.msg import Marker, MarkerArray
 
     from bubble_ros.nodes import qos
-    from bubble_ros_msgs.msg import Skeleton
 
     skeletons: list = []
     probe.node.create_subscription(Skeleton, qos.SKELETON, skeletons.append, qos.SKELETON_QOS)
@@ -272,12 +272,12 @@ def test_markers_source_bridges_a_published_marker_array(node_procs, probe):
 
 def test_simulator_node_runs_every_shipped_scene():
     """Each scene of config/scenes builds in the simulator node and publishes finite meshes for wand input."""
+    from bubble_ros_msgs.msg import WandPair
     from rclpy.parameter import Parameter
 
     from bubble_ros.core.scene import available_scenes
     from bubble_ros.input.stabilizer import StabilizerConfig
     from bubble_ros.nodes.simulator import SimulatorNode
-    from bubble_ros_msgs.msg import WandPair
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=0)

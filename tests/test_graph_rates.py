@@ -205,8 +205,9 @@ def _wand_pair(stamp_ns: int):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_diagnostics_warn_while_input_is_missing_or_rejected(node_procs, flooder, tmp_path):
-    from bubble_ros.nodes import qos
     from bubble_ros_msgs.msg import WandPair
+
+    from bubble_ros.nodes import qos
 
     sim = node_procs("simulator", scene=str(_scene(tmp_path, 300)), diagnostics_period_s=0.3, input_timeout_s=60.0)
     stab = node_procs("stabilizer", diagnostics_period_s=0.3, input_timeout_s=1.0, no_visitor_s=0.5)

@@ -11,11 +11,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import BIN, REPO
-from test_graph_processes import Probe, _light_default_scene
-
 from bubble_ros.apps.installation_config import BackoffConfig, InstallationError, load_config, parse_config
 from bubble_ros.apps.processes import stop_process
+from conftest import BIN, REPO
+from test_graph_processes import Probe, _light_default_scene
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 START_TIMEOUT_S = 300.0   # the first start of a simulator may compile its numba kernels
@@ -98,12 +97,11 @@ def installation(tmp_path, ros_domain):
 @pytest.fixture
 def probe(ros_domain):
     """The graph tests' probe, also collecting skeletons."""
-    from bubble_ros.nodes import qos
     from bubble_ros_msgs.msg import Skeleton
-
     from diagnostic_msgs.msg import DiagnosticArray
 
     import bubble_ros.io.messages as conv
+    from bubble_ros.nodes import qos
 
     p = Probe(ros_domain)
     p.skeletons = []

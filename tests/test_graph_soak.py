@@ -40,6 +40,7 @@ def test_short_soak_keeps_every_process_alive_and_the_film_coming(ros_domain, tm
     assert summary.meshes > 0 and summary.nonfinite_meshes == 0, report
     assert {"bubble_ros/simulator", "bubble_ros/stabilizer"} <= set(summary.diagnostics), report
     for p in summary.processes:
-        assert p.rss_end_mb < 2.0 * p.rss_baseline_mb, f"{p.name}: RSS {p.rss_baseline_mb:.0f} -> {p.rss_end_mb:.0f} MB\n{report}"
+        assert p.rss_end_mb < 2.0 * p.rss_baseline_mb, (
+            f"{p.name}: RSS {p.rss_baseline_mb:.0f} -> {p.rss_end_mb:.0f} MB\n{report}")
     recorded = sum(f.stat().st_size for f in tmp_path.glob("soak*.rrd"))   # one file, or rotated parts
     assert recorded > 10_000, sorted(tmp_path.iterdir())

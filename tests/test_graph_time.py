@@ -1,13 +1,14 @@
 """Stabilizer + simulator as processes: a far-future skeleton and a restarted (1970) source never stop them."""
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
+import bubble_ros.io.messages as conv
 from conftest import REPO
 from test_graph_processes import Probe, _light_default_scene
-
-import bubble_ros.io.messages as conv
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -22,8 +23,9 @@ class Feeder(Probe):
 
     def __init__(self, domain: int) -> None:
         super().__init__(domain)
-        from bubble_ros.nodes import qos
         from bubble_ros_msgs.msg import Skeleton
+
+        from bubble_ros.nodes import qos
 
         self.skeleton_pub = self.node.create_publisher(Skeleton, qos.SKELETON, qos.SKELETON_QOS)
         self.k = 0
@@ -113,8 +115,9 @@ def test_far_future_stamp_and_restart_to_1970_do_not_stop_the_graph(node_procs, 
 def test_restarted_synthetic_publisher_is_followed_again(node_procs, feeder):
     """Synthetic stamps come from the node clock, so a restarted publisher continues the timeline the
     running stabilizer knows (it used to restart in 1970 and be rejected forever)."""
-    from bubble_ros.nodes import qos
     from bubble_ros_msgs.msg import Skeleton
+
+    from bubble_ros.nodes import qos
 
     p = feeder
     skeletons: list = []
@@ -132,6 +135,6 @@ def test_restarted_synthetic_publisher_is_followed_again(node_procs, feeder):
                         wait_for_subscribers_s=0.0)
     assert p.spin_until(lambda: sum(1 for s in _stamps(p.wands) if s > before) >= 30, 60), second.log() + stab.log()
     stamps = _stamps(skeletons)
-    assert all(b > a for a, b in zip(stamps[:n_skeletons], stamps[1:n_skeletons])), "synthetic stamps not rising"
+    assert all(b > a for a, b in itertools.pairwise(stamps[:n_skeletons])), "synthetic stamps not rising"
     assert max(stamps) <= p.now_ns(), "synthetic stamps ahead of the clock"
     assert min(stamps) > p.now_ns() - 600 * NS, "synthetic stamps are not from the node clock"

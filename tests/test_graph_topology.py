@@ -39,13 +39,13 @@ class Graph:
 
     def __init__(self, domain: int, tmp_path: Path) -> None:
         import rclpy
+        from bubble_ros_msgs.msg import FilmTopology
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
 
         from bubble_ros.nodes import qos
         from bubble_ros.nodes.simulator import SimulatorNode
         from bubble_ros.nodes.visualizer import VisualizerNode
-        from bubble_ros_msgs.msg import FilmTopology
 
         self.contexts, self.executors, self.nodes = [], [], []
 
@@ -142,7 +142,7 @@ class Graph:
     def close(self) -> None:
         import rclpy
 
-        for executor, node, context in zip(self.executors, self.nodes, self.contexts):
+        for executor, node, context in zip(self.executors, self.nodes, self.contexts, strict=True):
             executor.shutdown()
             node.destroy_node()
             rclpy.shutdown(context=context)
@@ -156,8 +156,9 @@ def graph(ros_domain, tmp_path):
 
 
 def test_every_film_generation_is_shown_through_stale_and_lost_topologies(graph):
-    from bubble_ros.io import messages as conv
     from bubble_ros_msgs.msg import FilmTopology
+
+    from bubble_ros.io import messages as conv
 
     assert graph.spin_until(lambda: graph.sim.topology_pub.get_subscription_count() >= 1
                             and graph.sim.mesh_pub.get_subscription_count() >= 1
@@ -222,12 +223,12 @@ def test_a_film_stuck_bursting_reads_as_lost(ros_domain, tmp_path):
     """A remnant that stays BURSTING (no crack front reaches it, so no new film forms) is no film for the visitor:
     the simulator's health says so instead of "simulating" for minutes."""
     import rclpy
+    from bubble_ros_msgs.msg import WandPair
     from rclpy.parameter import Parameter
 
     from bubble_ros.core.model import FilmState
     from bubble_ros.io import messages as conv
     from bubble_ros.nodes.simulator import SimulatorNode
-    from bubble_ros_msgs.msg import WandPair
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain)

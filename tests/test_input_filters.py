@@ -6,10 +6,24 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from bubble_ros.input.errors import InputError
-from bubble_ros.input.filters import (BSPLINE_M, BSplineFoawFilter, BSplineFoawParams, FilterMethod, ForearmCheck,
-                                      GateParams, GateVerdict, HoltFilter, HoltParams, InnovationGate,
-                                      OneEuroFilter, OneEuroParams, _foaw, bspline_weights, make_filter,
-                                      one_euro_alpha)
+from bubble_ros.input.filters import (
+    BSPLINE_M,
+    BSplineFoawFilter,
+    BSplineFoawParams,
+    FilterMethod,
+    ForearmCheck,
+    GateParams,
+    GateVerdict,
+    HoltFilter,
+    HoltParams,
+    InnovationGate,
+    OneEuroFilter,
+    OneEuroParams,
+    _foaw,
+    bspline_weights,
+    make_filter,
+    one_euro_alpha,
+)
 
 DT = 1.0 / 30.0
 

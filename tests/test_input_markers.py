@@ -68,13 +68,13 @@ def test_markers_node_keeps_frame_id_and_publishes_nothing_for_a_deleteall(ros_d
     import time
 
     import rclpy
+    from bubble_ros_msgs.msg import Skeleton
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from visualization_msgs.msg import Marker, MarkerArray
 
     from bubble_ros.nodes import qos
     from bubble_ros.nodes.skeleton_publisher import SkeletonPublisherNode
-    from bubble_ros_msgs.msg import Skeleton
 
     def array(action: int, ids: list[int]) -> MarkerArray:
         msg = MarkerArray()

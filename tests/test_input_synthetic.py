@@ -1,4 +1,6 @@
 """The synthetic source: determinism, script, and every part of the Kinect-like noise model."""
+import itertools
+
 import numpy as np
 import pytest
 
@@ -104,7 +106,7 @@ def test_fig10_bubble_gestures_close_the_loop_after_each_forward_stroke(gesture)
     starts = np.flatnonzero(closed[1:] & ~closed[:-1]) + 1
     assert gap.min() > 0.09                                       # wrists holding wands never meet
     assert len(starts) == 2                                       # two bubbles pinch off
-    assert all((gap[a:b] > REOPEN_M).any() for a, b in zip(starts[:-1], starts[1:]))   # a new film between
+    assert all((gap[a:b] > REOPEN_M).any() for a, b in itertools.pairwise(starts))   # a new film between
     assert gap[-1] > REOPEN_M                                     # and the loop ends open
     for s in starts:   # each closing ends a forward stroke: the bag is full when it pinches off
         assert w[:, s, 2].mean() < w[:, max(s - 30, 0), 2].mean() - 0.15
@@ -258,7 +260,7 @@ def test_blow_and_close_meets_the_closing_distance_three_times_and_reopens():
     assert int(np.sum(closed[1:] & ~closed[:-1])) == 3   # three separate closings
     opened = gap > 0.5                                   # tool.reopen_distance: a new film between closings
     starts = np.flatnonzero(closed[1:] & ~closed[:-1])
-    assert all(opened[a:b].any() for a, b in zip(starts[:-1], starts[1:]))
+    assert all(opened[a:b].any() for a, b in itertools.pairwise(starts))
     # the loop is swept forward (towards the camera, -z) before each closing: the film inflates
     z = np.array([src.truth_wrists(ti)[0][2] for ti in t])
     for s in starts:

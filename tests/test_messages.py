@@ -5,7 +5,6 @@ import array
 from types import SimpleNamespace
 
 import numpy as np
-import pytest
 
 import bubble_ros.io.messages as conv
 
@@ -64,8 +63,8 @@ def test_reads_are_zero_copy_views():
 
 
 def test_serialized_mesh_round_trip():
-    from rclpy.serialization import deserialize_message, serialize_message
     from bubble_ros_msgs.msg import FilmMesh
+    from rclpy.serialization import deserialize_message, serialize_message
 
     snap = _snapshot(500)
     raw = serialize_message(conv.snapshot_to_mesh_msg(snap, 42, "world"))

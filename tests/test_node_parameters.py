@@ -12,8 +12,9 @@ import contextlib
 import dataclasses
 import importlib
 import math
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import pytest
 
@@ -65,7 +66,7 @@ class ParamProbe:
         return list(self._call(self.client.list_parameters()).result.names)
 
     def describe(self, names: list[str]) -> dict[str, Any]:
-        return dict(zip(names, self._call(self.client.describe_parameters(names)).descriptors))
+        return dict(zip(names, self._call(self.client.describe_parameters(names)).descriptors, strict=True))
 
     def set(self, *params: Parameter) -> list:
         return list(self._call(self.client.set_parameters(list(params))).results)
@@ -145,7 +146,7 @@ def test_every_parameter_describes_itself_and_a_set_is_applied_or_refused(name, 
         assert read_only, f"{name}: no read-only parameter?"
         before = {n: probe.get(n) for n in read_only}
         results = probe.set(*[Parameter(n, value=before[n]) for n in read_only])
-        for pname, result in zip(read_only, results):
+        for pname, result in zip(read_only, results, strict=True):
             assert not result.successful and "read-only" in result.reason, (pname, result)
         assert {n: probe.get(n) for n in read_only} == before
 

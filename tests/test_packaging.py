@@ -20,7 +20,7 @@ ROSDEP_KEYS = {
     "rclpy": "rclpy", "rcl_interfaces": "rcl_interfaces", "builtin_interfaces": "builtin_interfaces",
     "std_msgs": "std_msgs", "geometry_msgs": "geometry_msgs", "visualization_msgs": "visualization_msgs",
     "diagnostic_msgs": "diagnostic_msgs", "ament_index_python": "ament_index_python",
-    "bubble_ros_msgs": "bubble_ros_msgs",
+    "bubble_ros_msgs": "bubble_ros_msgs", "tf2_msgs": "tf2_msgs",
     "numpy": "python3-numpy", "scipy": "python3-scipy", "numba": "python3-numba", "yaml": "python3-yaml",
     "tqdm": "python3-tqdm", "matplotlib": "python3-matplotlib", "PIL": "python3-pil",
 }
@@ -44,7 +44,8 @@ def _third_party_imports() -> dict[str, set[str]]:
                 continue
             for module in modules:
                 top = module.split(".")[0]
-                if top not in sys.stdlib_module_names and top not in (PACKAGE, "__future__"):
+                # _typeshed: the type checker's own stubs, imported only under TYPE_CHECKING
+                if top not in sys.stdlib_module_names and top not in (PACKAGE, "__future__", "_typeshed"):
                     found.setdefault(top, set()).add(str(path.relative_to(REPO)))
     return found
 

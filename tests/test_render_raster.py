@@ -10,8 +10,17 @@ from PIL import Image
 
 from bubble_ros.render.demo import DemoSnapshot, disc_snapshot, sphere_snapshot
 from bubble_ros.render.errors import RenderError
-from bubble_ros.render.raster import (BACKGROUND_RGB, DROPLET_RGB, Camera, Shading, orbit_camera, render_snapshot,
-                                      vertex_normals, write_gif, write_png)
+from bubble_ros.render.raster import (
+    BACKGROUND_RGB,
+    DROPLET_RGB,
+    Camera,
+    Shading,
+    orbit_camera,
+    render_snapshot,
+    vertex_normals,
+    write_gif,
+    write_png,
+)
 from bubble_ros.render.thinfilm import ColourMode
 
 W, H = 96, 72

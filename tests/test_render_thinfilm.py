@@ -6,13 +6,21 @@ import colorsys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
 from bubble_ros.render import cie
 from bubble_ros.render.errors import RenderError
-from bubble_ros.render.thinfilm import (FILM_INDEX, MAX_THICKNESS_M, ColourMode, false_colour, interference_table,
-                                        reflectance, refracted_cos, thickness_to_rgb, vertex_colours)
+from bubble_ros.render.thinfilm import (
+    FILM_INDEX,
+    MAX_THICKNESS_M,
+    ColourMode,
+    false_colour,
+    interference_table,
+    reflectance,
+    refracted_cos,
+    thickness_to_rgb,
+    vertex_colours,
+)
 
 NM = 1e-9
 
@@ -54,7 +62,8 @@ def test_reflectance_rises_to_one_at_grazing_incidence():
     values = [float(reflectance(100 * NM, 550.0, c)) for c in (1.0, 0.5, 0.2, 0.05, 0.0)]
     assert values[-1] == pytest.approx(1.0, abs=1e-9)
     assert values[1] < values[2] < values[3] < values[4]
-    assert refracted_cos(1.0) == pytest.approx(1.0) and refracted_cos(0.0) == pytest.approx(np.sqrt(1 - 1 / FILM_INDEX ** 2))
+    assert refracted_cos(1.0) == pytest.approx(1.0)
+    assert refracted_cos(0.0) == pytest.approx(np.sqrt(1 - 1 / FILM_INDEX ** 2))
 
 
 def test_black_film_below_twenty_nanometres():

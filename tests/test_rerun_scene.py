@@ -48,7 +48,7 @@ def _rows(path: Path, entity: str, component: str) -> list[tuple[int | None, np.
             continue
         times = ([int(v.value) for v in batch.column("ros_time")] if "ros_time" in batch.schema.names
                  else [None] * batch.num_rows)
-        for time, value in zip(times, batch.column(component).to_pylist()):
+        for time, value in zip(times, batch.column(component).to_pylist(), strict=True):
             if value is not None:
                 rows.append((time, np.asarray(value, dtype=np.float64)))
     return rows
@@ -66,7 +66,8 @@ def _latest_static(path: Path, entity: str, component: str) -> np.ndarray:
     for chunk in RrdReader(str(path)).stream():
         batch = chunk.to_record_batch()
         if chunk.entity_path.strip("/") == entity and chunk.is_static and component in batch.schema.names:
-            rows += zip(batch.column("rerun.controls.RowId").to_pylist(), batch.column(component).to_pylist())
+            rows += zip(batch.column("rerun.controls.RowId").to_pylist(), batch.column(component).to_pylist(),
+                         strict=True)
     return np.asarray(max(rows, key=lambda row: row[0])[1], dtype=np.float64)
 
 

@@ -83,6 +83,14 @@ def test_tables_have_one_line_per_row_and_every_column(tiny: ss.SceneResult) -> 
     assert "| 12.0 |" in with_baseline[2]
 
 
+def test_readme_summary_has_one_row_per_scene_and_thread_and_the_ratio_to_the_baseline(tiny) -> None:
+    rows = [r for r in tiny.rows if r.config is ss.Config.SHIPPED]
+    table = ss.summary_table([tiny], {("default", "shipped", 1): 2.0 * rows[0].ref_substeps})
+    assert "× fewer" in table[0] and len(table) == 2 + len(rows)
+    assert table[2].startswith("| default |") and table[2].rstrip().endswith("| 2.00× |")
+    assert "× fewer" not in ss.summary_table([tiny])[0]
+
+
 def test_reference_is_the_oracle_step() -> None:
     """The frozen reference substep moves a disc exactly as the numpy oracle does."""
     ref = ss.Reference(300)

@@ -42,7 +42,8 @@ def write_film_bag(path, frames: int = 4):
 
 def wand(k: int):
     point = T["geometry_msgs/msg/Point"](x=0.1 * k, y=0.0, z=1.0)
-    pose = T["geometry_msgs/msg/Pose"](position=point, orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+    identity = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+    pose = T["geometry_msgs/msg/Pose"](position=point, orientation=identity)
     return T["bubble_ros_msgs/msg/Wand"](pose=pose, velocity=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
                                          raw_position=point, smoothed_position=point, tracked=True)
 

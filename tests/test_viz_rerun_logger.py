@@ -9,8 +9,14 @@ from rerun.chunk import RrdReader
 from bubble_ros.render.demo import sphere_snapshot
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.thinfilm import ColourMode
-from bubble_ros.viz.rerun_logger import (BodySample as Body, OutputMode, RerunLogger, RerunOptions,
-                                         WandSample as Wand, rrd_component_rows)
+from bubble_ros.viz.rerun_logger import (
+    BodySample as Body,
+    OutputMode,
+    RerunLogger,
+    RerunOptions,
+    WandSample as Wand,
+    rrd_component_rows,
+)
 
 FRAME_NS = 20_000_000
 T0 = 1_700_000_000_000_000_000  # a ROS wall-clock stamp
@@ -47,7 +53,8 @@ def test_short_recording_holds_every_stream(tmp_path):
     for expected in ("world/film", "world/wire", "world/droplets", "world/wands/left", "world/wands/right",
                      "world/camera/skeleton/tracked/body_7/joints", "world/camera/skeleton/tracked/body_7/bones",
                      "world/trajectories/left/raw", "world/trajectories/right/smoothed",
-                     "diagnostics/timing/surface_tension_s", "diagnostics/particles", "diagnostics/film/solution_level"):
+                     "diagnostics/timing/surface_tension_s", "diagnostics/particles",
+                     "diagnostics/film/solution_level"):
         assert expected in entities, expected
     # one timeline, from the message stamps
     assert logged_stamps(path, "world/film") == [T0 + k * FRAME_NS for k in range(5)]

@@ -9,20 +9,23 @@ Run: `bench_film [--quick] [--sizes 1000,10000,26000,100000] [--repeats 9] [--wr
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numba
 import numpy as np
 from numba import njit, prange
 
 from bubble_ros.apps import bench_warp_peer, membw
+from bubble_ros.apps.doc_blocks import SPEED_DOC, replace_block
 from bubble_ros.core import oracle
+from bubble_ros.core.model import Control
 
 # Film-like parameters: E in N/m per spring, particle mass in kg, spring damping kd in kg/s.
 E_MEAN = 0.06
@@ -220,7 +223,7 @@ def make_problem(n_target: int, seed: int = 0) -> Problem:
     x0 = mesh.x.copy()
     x0 += 0.01 * spacing * rng.standard_normal((n, 3))
     v0 = 1e-3 * rng.standard_normal((n, 3))
-    E = E_MEAN * (1.0 + 0.2 * rng.random(n))
+    E = np.asarray(E_MEAN * (1.0 + 0.2 * rng.random(n)), dtype=np.float64)
     inv_mass = np.full(n, 1.0 / MASS)
     inv_mass[mesh.boundary] = 0.0
     return Problem(mesh, x0, v0, E, inv_mass, oracle.csr_rows(mesh.ring_ptr))
@@ -241,10 +244,10 @@ class Timer:
 
     inner: int
     samples: dict[str, list[float]] = field(default_factory=dict)
-    fns: dict[str, Callable[[], None]] = field(default_factory=dict)
+    fns: dict[str, Callable[[], object]] = field(default_factory=dict)
     inners: dict[str, int] = field(default_factory=dict)
 
-    def add(self, name: str, fn: Callable[[], None], inner: int | None = None) -> None:
+    def add(self, name: str, fn: Callable[[], object], inner: int | None = None) -> None:
         fn()  # warm-up / JIT
         self.fns[name] = fn
         self.inners[name] = inner or self.inner
@@ -319,7 +322,9 @@ def bench_size(n_target: int, repeats: int, quick: bool) -> Row:
     err: dict[str, float] = {}
 
     spring_b, euler_b, why = _load_b()
-    if spring_b is not None:
+    if spring_b is not None and euler_b is not None:
+        spring_k: Callable[..., None] = spring_b     # non-optional names for the closures below
+        euler_k: Callable[..., None] = euler_b
         xb, vb, fb = p.x0.copy(), p.v0.copy(), np.zeros_like(p.x0)
         # The kernels timed one by one get their own arrays, so they never disturb the stepped film:
         # spring_forces accumulates into fc (finite), symplectic_euler integrates a zero force.
@@ -330,22 +335,22 @@ def bench_size(n_target: int, repeats: int, quick: bool) -> Row:
             fz[:] = 0.0
 
         def b_spring() -> None:
-            spring_b(p.x0, p.v0, m.ring_ptr, m.ring_nbr, m.ring_rest, p.E, KD, fc)
+            spring_k(p.x0, p.v0, m.ring_ptr, m.ring_nbr, m.ring_rest, p.E, KD, fc)
 
         def b_euler() -> None:
-            euler_b(xc, vc, f0, p.inv_mass, H)
+            euler_k(xc, vc, f0, p.inv_mass, H)
 
         def b_step() -> None:
             fb[:] = 0.0
-            spring_b(xb, vb, m.ring_ptr, m.ring_nbr, m.ring_rest, p.E, KD, fb)
-            euler_b(xb, vb, fb, p.inv_mass, H)
+            spring_k(xb, vb, m.ring_ptr, m.ring_nbr, m.ring_rest, p.E, KD, fb)
+            euler_k(xb, vb, fb, p.inv_mass, H)
 
         def b_run(x: np.ndarray, v: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
             f = np.zeros_like(x)
             for _ in range(k):
                 f[:] = 0.0
-                spring_b(x, v, m.ring_ptr, m.ring_nbr, m.ring_rest, p.E, KD, f)
-                euler_b(x, v, f, p.inv_mass, H)
+                spring_k(x, v, m.ring_ptr, m.ring_nbr, m.ring_rest, p.E, KD, f)
+                euler_k(x, v, f, p.inv_mass, H)
             return x, v
 
         err["numba"] = check_against_oracle(p, b_run)
@@ -484,6 +489,13 @@ def disc_model_state(p: Problem):  # noqa: ANN201 - (Model, State)
     return model, state
 
 
+
+def _frame_and_substep(effect, model, state, ctl, forces) -> None:
+    """One call of an effect's per-frame work plus, if it has one, its per-substep force."""
+    effect.frame(model, state, ctl, forces, H)
+    if effect.per_substep:
+        effect.apply(model, state, ctl, forces, H)
+
 def bench_effects(n_target: int, repeats: int, quick: bool) -> tuple[dict[str, float], list[str]]:
     """Median seconds per apply() of every effect module present, on the benchmark disc."""
     from bubble_ros.core.effects.base import EFFECT_MODULES, build_effect
@@ -501,8 +513,8 @@ def bench_effects(n_target: int, repeats: int, quick: bool) -> tuple[dict[str, f
             continue
         try:
             eff = build_effect(name, {}, model)
-            eff.apply(model, state, ctl, forces, H)
-            timer.add(name, lambda e=eff: e.apply(model, state, ctl, forces, H))
+            _frame_and_substep(eff, model, state, ctl, forces)
+            timer.add(name, functools.partial(_frame_and_substep, eff, model, state, ctl, forces))
         except Exception as exc:  # noqa: BLE001 - a benchmark reports, it does not stop
             notes.append(f"{name}: {type(exc).__name__}: {exc}".splitlines()[0][:160])
     timer.run(repeats)
@@ -512,7 +524,7 @@ def bench_effects(n_target: int, repeats: int, quick: bool) -> tuple[dict[str, f
 
 
 # ---------------------------------------------------------------- scenes
-def scene_control(scene: object, t: float):  # noqa: ANN201 - Control
+def scene_control(scene: object, t: float) -> Control:
     """A blowing stroke: both wands sweep ±0.2 m forward (y) at 0.5 Hz from the tool's start tips."""
     from bubble_ros.core.model import Control
 
@@ -546,13 +558,15 @@ def bench_scenes(frames: int, only: set[str] | None = None) -> tuple[list[str], 
             sim = Simulation(scene)
             frame_dt = float(getattr(scene, "frame_dt", 0.02))
             sim.step(scene_control(scene, 0.0))  # JIT / first-frame set-up, not timed
-            walls, subs, timings = [], [], {}
+            walls: list[float] = []
+            subs: list[int] = []
+            timings: dict[str, float] = {}
             for k in range(frames):
                 ctl = scene_control(scene, (k + 1) * frame_dt)
                 t0 = time.perf_counter()
                 sim.step(ctl)
                 walls.append(time.perf_counter() - t0)
-                subs.append(_substeps_of(sim))
+                subs.append(_substeps_of(sim) or 0)
                 for key, val in getattr(sim, "timings", {}).items():
                     if key != "total":
                         timings[key] = timings.get(key, 0.0) + val / frames
@@ -591,7 +605,8 @@ def _fmt_t(t: float) -> str:
 def format_tables(rows: list[Row], bw_dram: float, bw_ws: dict[int, float]) -> list[str]:
     """The main table (one row per size) and the variants table."""
     out = [
-        "| particles | springs | numba step | best repeat | M springs/s | M CSR entries/s | numpy oracle | numba × numpy "
+        "| particles | springs | numba step | best repeat | M springs/s | M CSR entries/s | numpy oracle "
+        "| numba × numpy "
         "| Warp CPU | Warp ÷ numba | floor DRAM | numba ÷ floor | floor in-cache | numba ÷ floor in-cache "
         "| numba err vs oracle |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
@@ -748,17 +763,8 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def write_doc(lines: list[str], block: str = "", tool: str = "bench_film") -> None:
-    """Replace the block between this tool's (and block's) markers in docs/speed.md (appended if missing)."""
-    tag = f":{block}" if block else ""
-    begin, end = f"<!-- {tool}{tag}:begin -->", f"<!-- {tool}{tag}:end -->"
-    path = Path(__file__).resolve().parents[2] / "docs" / "speed.md"
-    text = path.read_text() if path.exists() else "# Speed\n"
-    if begin not in text:
-        text = text.rstrip("\n") + f"\n\n{begin}\n{end}\n"
-    head, _, rest = text.partition(begin)
-    _, _, tail = rest.partition(end)
-    path.write_text(head + begin + "\n" + "\n".join(lines) + "\n" + end + tail)
-
+    """Replace this tool's (and block's) generated block of docs/speed.md."""
+    replace_block(SPEED_DOC, lines, tool, block)
 
 if __name__ == "__main__":
     main()

@@ -1,10 +1,12 @@
-"""bench_flood: stabilizer + simulator as processes under a skeleton flood, beside a 30 Hz baseline.
+"""bench_flood: stabilizer + simulator (+ visualizer) as processes under a skeleton flood, beside a 30 Hz baseline.
 
 An in-process publisher sends node-clock-stamped skeletons (so "mesh arrival - mesh stamp" is the
 end-to-end latency) first at the camera rate, then at the flood rate, and prints for each phase the
 mesh rate and latency, the wand rate, the stabilizer's coalesced and the simulator's skipped counters
 and the load average. The stabilizer's max_rate_hz and the simulator's newest-wins subscription are
-what keep the mesh rate up.
+what keep the mesh rate up. `--visualizer --no-flood --scene fig11b --threads 2` is the end-to-end figure of
+the four-process graph (this in-process publisher standing in for the skeleton publisher): delivered mesh rate,
+latency p50/p99 from skeleton stamp to mesh received, CPU and RSS per process.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from bubble_ros.apps.processes import NodeProcess
+from bubble_ros.apps.soak import read_rss_kb
 
 NS_PER_S = 1_000_000_000
 # Diagnostics values printed after the table.
@@ -43,19 +46,22 @@ class PhaseStats:
     load: tuple[float, float, float]
     health: dict[str, tuple[int, str, dict[str, str]]] = field(default_factory=dict)  # status name: level, message
     cpu: dict[str, float] = field(default_factory=dict)  # process: % of one core over the phase
+    rss_mb: dict[str, float] = field(default_factory=dict)  # process: VmRSS at the end of the phase, MB
 
     def row(self) -> str:
         lat = self.latency_ms
-        med, p90, worst = (np.percentile(lat, [50, 90, 100]) if lat.size else (np.nan,) * 3)
+        med, p99, worst = (np.percentile(lat, [50, 99, 100]) if lat.size else (np.nan,) * 3)
         return (f"{self.name:<9} {self.skeletons_sent / self.duration_s:8.0f} {self.skeletons_received:8d} "
-                f"{self.wands / self.duration_s:8.1f} {self.meshes / self.duration_s:8.1f} {med:7.0f} {p90:7.0f} "
+                f"{self.wands / self.duration_s:8.1f} {self.meshes / self.duration_s:8.1f} {med:7.0f} {p99:7.0f} "
                 f"{worst:7.0f} {self.coalesced:9d} {self.skipped:8d}   {self.load[0]:5.2f}   "
-                + " ".join(f"{self.cpu.get(n, float('nan')):4.0f}" for n in _CPU_NAMES))
+                + " ".join(f"{self.cpu.get(n, float('nan')):4.0f}" for n in _CPU_NAMES) + "   "
+                + " ".join(f"{self.rss_mb.get(n, float('nan')):4.0f}" for n in _CPU_NAMES))
 
 
-_CPU_NAMES = ("stabilizer", "simulator", "flooder")
-HEADER = (f"{'phase':<9} {'skel/s':>8} {'skel_rx':>8} {'wands/s':>8} {'mesh/s':>8} {'lat50':>7} {'lat90':>7} "
-          f"{'latmax':>7} {'coalesced':>9} {'skipped':>8}   load1   cpu% stab sim flood")
+_CPU_NAMES = ("stabilizer", "simulator", "visualizer", "flooder")
+HEADER = (f"{'phase':<9} {'skel/s':>8} {'skel_rx':>8} {'wands/s':>8} {'mesh/s':>8} {'lat50':>7} {'lat99':>7} "
+          f"{'latmax':>7} {'coalesced':>9} {'skipped':>8}   load1   cpu% stab sim  viz flood   "
+          f"RSS MB stab sim viz flood")
 
 
 def cpu_seconds(pid: int | str = "self") -> float:
@@ -82,13 +88,13 @@ class Flooder:
 
     def __init__(self, domain: int, gesture: str = "both_circle") -> None:
         import rclpy
+        from bubble_ros_msgs.msg import FilmMesh, Skeleton, WandPair
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
 
         from bubble_ros.input.synthetic import Gesture, SyntheticSource
         from bubble_ros.io import messages as conv
         from bubble_ros.nodes import qos
-        from bubble_ros_msgs.msg import FilmMesh, Skeleton, WandPair
-        from diagnostic_msgs.msg import DiagnosticArray
 
         self._rclpy, self._conv = rclpy, conv
         self.context = rclpy.Context()
@@ -187,12 +193,13 @@ def run_phase(flooder: Flooder, name: str, rate_hz: float, duration_s: float, se
     sent = flooder.spin(duration_s, rate_hz)
     t1 = flooder.now_ns()
     cpu = {n: 100.0 * (cpu_seconds(p) - cpu0[n]) / ((t1 - t0) / NS_PER_S) for n, p in pids.items()}
+    rss = {n: (read_rss_kb(os.getpid() if p == "self" else int(p)) or 0) / 1024.0 for n, p in pids.items()}
     load = os.getloadavg()
     flooder.spin(settle_s)
     stab1, sim1 = flooder.latest("bubble_ros/stabilizer"), flooder.latest("bubble_ros/simulator")
     g = flooder.got
     wands = sum(1 for a in g.wand_arrivals if t0 <= a < t1)
-    mesh = [(a, s) for a, s in zip(g.mesh_arrivals, g.mesh_stamps) if t0 <= a < t1 and s >= t0]
+    mesh = [(a, s) for a, s in zip(g.mesh_arrivals, g.mesh_stamps, strict=True) if t0 <= a < t1 and s >= t0]
     latency = np.array([(a - s) / 1e6 for a, s in mesh])
     health = {}  # the last report of each node that arrived during the phase
     for arrival, _, status in g.diagnostics:
@@ -201,7 +208,7 @@ def run_phase(flooder: Flooder, name: str, rate_hz: float, duration_s: float, se
     return PhaseStats(name, rate_hz, (t1 - t0) / NS_PER_S, sent, wands, len(mesh), latency,
                       _counter(stab1, "coalesced") - _counter(stab0, "coalesced"),
                       _counter(sim1, "skipped_messages") - _counter(sim0, "skipped_messages"),
-                      _counter(stab1, "skeletons") - _counter(stab0, "skeletons"), load, health, cpu)
+                      _counter(stab1, "skeletons") - _counter(stab0, "skeletons"), load, health, cpu, rss)
 
 
 def light_scene(particles: int, directory: Path) -> Path:
@@ -217,8 +224,15 @@ def light_scene(particles: int, directory: Path) -> Path:
     return path
 
 
-def _start(exe: str, params: dict, domain: int, log_dir: Path) -> NodeProcess:
-    proc = NodeProcess(exe, params, domain, log_dir / f"{exe}.log")
+def _pid(proc: NodeProcess) -> int:
+    """The pid of a started node process."""
+    if proc.pid is None:
+        raise RuntimeError(f"{proc.name} was not started")
+    return proc.pid
+
+
+def _start(exe: str, params: dict, domain: int, log_dir: Path, env: dict[str, str] | None = None) -> NodeProcess:
+    proc = NodeProcess(exe, params, domain, log_dir / f"{exe}.log", env=env)
     proc.start()
     return proc
 
@@ -233,6 +247,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--max-rate-hz", type=float, default=60.0, help="stabilizer max_rate_hz (default 60)")
     parser.add_argument("--lossless", action="store_true", help="simulator lossless:=true (the deep-queue behaviour)")
     parser.add_argument("--domain", type=int, default=None, help="ROS domain id (default: from the pid)")
+    parser.add_argument("--visualizer", action="store_true",
+                        help="also run the visualizer (saving to a temporary .rrd): the four-process graph")
+    parser.add_argument("--no-flood", action="store_true", help="only the baseline phase (the end-to-end figure)")
+    parser.add_argument("--threads", type=int, default=1, help="simulator numba threads (default 1)")
     return parser.parse_args(argv)
 
 
@@ -245,8 +263,12 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_flood_") as tmp:
         tmp_dir = Path(tmp)
         scene = args.scene or str(light_scene(args.particles, tmp_dir))
-        procs = [_start("simulator", {"scene": scene, "lossless": args.lossless}, domain, tmp_dir),
+        procs = [_start("simulator", {"scene": scene, "lossless": args.lossless, "threads": args.threads}, domain,
+                        tmp_dir, {"NUMBA_NUM_THREADS": str(max(args.threads, 1))}),
                  _start("stabilizer", {"max_rate_hz": args.max_rate_hz}, domain, tmp_dir)]
+        if args.visualizer:
+            procs.append(_start("visualizer", {"output": "save", "rrd_path": str(tmp_dir / "bench.rrd")}, domain,
+                                tmp_dir))
         flooder = Flooder(domain)
         try:
             ready = flooder.spin_until(lambda: flooder.node.count_publishers("/bubble/film/mesh") > 0
@@ -262,14 +284,18 @@ def main(argv: list[str] | None = None) -> int:
             while len(flooder.got.mesh_stamps) < 30 and time.monotonic() < deadline:
                 flooder.spin(0.5, args.baseline_rate)
             flooder.spin(1.5)
-            pids = {"simulator": procs[0].proc.pid, "stabilizer": procs[1].proc.pid, "flooder": "self"}
-            phases = [run_phase(flooder, "baseline", args.baseline_rate, args.duration, pids=pids),
-                      run_phase(flooder, "flood", args.rate, args.duration, pids=pids)]
+            pids: dict[str, int | str] = {"simulator": _pid(procs[0]), "stabilizer": _pid(procs[1]), "flooder": "self"}
+            if args.visualizer:
+                pids["visualizer"] = _pid(procs[2])
+            phases = [run_phase(flooder, "baseline", args.baseline_rate, args.duration, pids=pids)]
+            if not args.no_flood:
+                phases.append(run_phase(flooder, "flood", args.rate, args.duration, pids=pids))
         finally:
             flooder.close()
             codes = [p.stop() for p in procs]
     print(f"bench_flood: scene {Path(scene).name}, stabilizer max_rate_hz {args.max_rate_hz:g}, simulator "
-          f"{'lossless (deep queue)' if args.lossless else 'newest wins'}, {args.duration:g} s per phase, "
+          f"{'lossless (deep queue)' if args.lossless else 'newest wins'}, {args.threads} thread(s), "
+          f"{'with' if args.visualizer else 'without'} visualizer, {args.duration:g} s per phase, "
           f"{os.cpu_count()} cores")
     print(HEADER)
     for phase in phases:
@@ -280,7 +306,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{phase.name}, last report of {name}: level {level}, {message!r}; {figures}")
     print("(skel/s sent, skel_rx = skeletons the stabilizer received, latency ms = mesh arrival - mesh stamp, "
           "the skeletons being stamped with the node clock; coalesced/skipped = stabilizer/simulator counters; "
-          "load1 = 1-minute load average at the end of the phase; cpu% = share of one core per process)")
+          "load1 = 1-minute load average at the end of the phase; cpu% = share of one core per process; "
+          "RSS = VmRSS at the end of the phase)")
     return 0 if all(c == 0 for c in codes) else 1
 
 

@@ -8,13 +8,21 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from bubble_ros.input.filters import (BSplineFoawParams, FilterMethod, GateParams, HoltParams, InnovationGate,
-                                      OneEuroParams, make_filter)
+from bubble_ros.input.filters import (
+    BSplineFoawParams,
+    FilterMethod,
+    GateParams,
+    HoltParams,
+    InnovationGate,
+    OneEuroParams,
+    make_filter,
+)
 from bubble_ros.input.stabilizer import StabilizerConfig, WandStabilizer
 from bubble_ros.input.synthetic import Gesture, SyntheticSource
 
@@ -238,10 +246,10 @@ def main(argv: list[str] | None = None) -> None:
     summary = {}
     for s in sets:
         a = np.array(stats[s.label])
-        osh = float(np.nanmean(a[:, 4]))
+        overshoot = float(np.nanmean(a[:, 4]))
         cost = cost_us(s, p_stream, t_stream)
         summary[s.label] = (float(np.mean(a[:, 0])), float(np.mean(a[:, 1])), float(np.mean(a[:, 2])),
-                            float(np.mean(a[:, 3])), osh, cost)
+                            float(np.mean(a[:, 3])), overshoot, cost)
         st, mv, al, lg, os_, c = summary[s.label]
         print(f"{s.label:56s} {st:7.1f} {mv:7.1f} {al:7.1f} {raw_still / st:6.1f}x {raw_jitter / al:6.1f}x "
               f"{lg:6.0f} {os_:7.1f} {c:7.2f}")
@@ -257,7 +265,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"plot written to {args.plot}")
 
 
-def _plot(summary: dict[str, tuple[float, ...]], default_label: str, path: Path) -> None:
+def _plot(summary: Mapping[str, tuple[float, ...]], default_label: str, path: Path) -> None:
     """Two panels (still jitter, all-frame jitter) against lag; the goal box is raw/5 and 50 ms."""
     import matplotlib
     matplotlib.use("Agg")

@@ -12,11 +12,19 @@ import argparse
 import os
 import shlex
 import sys
-from typing import Callable
+from collections.abc import Callable
 
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.hard_cases import (CaseReport, HardCase, SurfaceModel, case_controls, prepare_scene, run_case,
-                                        with_surface)
+from bubble_ros.core.hard_cases import (
+    CaseReport,
+    HardCase,
+    SurfaceModel,
+    case_controls,
+    prepare_scene,
+    run_case,
+    with_surface,
+)
+from bubble_ros.core.scene import Scene
 from bubble_ros.core.simulation import Simulation
 
 QUICK_PARTICLES = 600
@@ -57,18 +65,19 @@ def parse_cases(names: list[str]) -> list[HardCase]:
     return [c for c in out if c is not HardCase.SWEEP]
 
 
-def run_one(scene_name: str, case: HardCase, particles: int | None, *, speed: float = 0.5,
+def run_one(scene: str | Scene, case: HardCase, particles: int | None, *, speed: float = 0.5,
             duration: float | None = None, back_and_forth: bool = False, seed: int = 0,
             surface: SurfaceModel = SurfaceModel.SPRINGS) -> CaseReport:
-    """Build the scene for the case, run it and return its report."""
-    scene = with_surface(prepare_scene(scene_name, case, particles=particles), surface)
-    sim = Simulation(scene)
-    controls = list(case_controls(case, sim.tool, frame_dt=scene.frame_dt, speed=speed, duration=duration,
+    """Build the scene (a name or a loaded Scene) for the case, run it and return its report."""
+    scene_name = scene if isinstance(scene, str) else scene.name
+    prepared = with_surface(prepare_scene(scene, case, particles=particles), surface)
+    sim = Simulation(prepared)
+    controls = list(case_controls(case, sim.tool, frame_dt=prepared.frame_dt, speed=speed, duration=duration,
                                   seed=seed, back_and_forth=back_and_forth))
     label = f"{case.value} {speed:g} m/s" if case is HardCase.SWEEP else case.value
     tick, close = _progress(len(controls), f"{scene_name} {label}")
     try:
-        return run_case(sim, controls, frame_dt=scene.frame_dt, case=label, on_frame=tick)
+        return run_case(sim, controls, frame_dt=prepared.frame_dt, case=label, on_frame=tick)
     finally:
         close()
 
@@ -105,8 +114,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average at start {_loadavg()}")
     print(f"command: {cmd}")
     print(f"particles: {particles if particles is not None else 'scene default'}; sweeps {sweep_s:g} s"
-          f"{' out and back' if args.back_and_forth else ''}; ratio = p99 film speed / (trailing 0.5 s wand or wire max "
-          "+ 9.81 × min(oldest film age, 0.2 s)), after 0.2 s; lag = film centre behind the wire along the normal")
+          f"{' out and back' if args.back_and_forth else ''}; ratio = p99 film speed / "
+          "(trailing 0.5 s wand or wire max + 9.81 × min(oldest film age, 0.2 s)), after 0.2 s; "
+          "lag = film centre behind the wire along the normal")
     print("")
     print("| " + CaseReport.header() + " |")
     print("|" + "---|" * len(CaseReport.HEADER))

@@ -93,12 +93,12 @@ class Probe:
 
     def __init__(self, domain: int) -> None:
         import rclpy
+        from bubble_ros_msgs.msg import FilmMesh, Skeleton, WandPair
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
 
         from bubble_ros.nodes import qos
         from bubble_ros.nodes.runner import configure_middleware
-        from bubble_ros_msgs.msg import FilmMesh, Skeleton, WandPair
-        from diagnostic_msgs.msg import DiagnosticArray
 
         configure_middleware()
         self._rclpy = rclpy
@@ -112,7 +112,9 @@ class Probe:
         self.node.create_subscription(Skeleton, qos.SKELETON, keep(self.seen.skeletons), qos.SKELETON_QOS)
         self.node.create_subscription(WandPair, qos.WANDS, keep(self.seen.wands), qos.WANDS_QOS)
         self.node.create_subscription(FilmMesh, qos.FILM_MESH, keep(self.seen.meshes), qos.MESH_QOS)
-        self.node.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, self._on_diagnostics, qos.DIAGNOSTICS_QOS)
+        # rclpy also calls (msg, info) callbacks; its annotation names the one-argument form only.
+        self.node.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, self._on_diagnostics,  # type: ignore[arg-type]
+                                      qos.DIAGNOSTICS_QOS)
         self.mesh_publisher = self.node.create_publisher(FilmMesh, qos.FILM_MESH, qos.MESH_QOS)  # for the visualizer
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -242,9 +244,10 @@ class SupervisedGraph(ColdGraph):
 
     def start_all(self) -> None:
         self._out = open(self.log_dir / "supervisor.out", "ab")
-        self.supervisor = subprocess.Popen([str(Path(sys.executable).parent / "bubble_installation"), "--config",
-                                            str(self.config_path), "--log-dir", str(self.log_dir)],
-                                           cwd=self.config.working_directory, stdout=self._out, stderr=subprocess.STDOUT)
+        command = [str(Path(sys.executable).parent / "bubble_installation"), "--config", str(self.config_path),
+                   "--log-dir", str(self.log_dir)]
+        self.supervisor = subprocess.Popen(command, cwd=self.config.working_directory, stdout=self._out,
+                                           stderr=subprocess.STDOUT)
 
     def _status(self, name: str) -> dict:
         try:
@@ -415,8 +418,9 @@ def main(argv: list[str] | None = None) -> int:
             slow = ", ".join(f"{mod} {s:.2f}" for mod, s in top_imports(name, args.imports))
             print(f"  {name} slowest imports (cumulative s): {slow}", flush=True)
     probe.drop_mesh_publisher()
-    modes = {"cold": [ColdGraph], "supervised": [SupervisedGraph], "both": [ColdGraph, SupervisedGraph],
-             "none": []}[args.mode]
+    graph_types: dict[str, list[type[ColdGraph]]] = {
+        "cold": [ColdGraph], "supervised": [SupervisedGraph], "both": [ColdGraph, SupervisedGraph], "none": []}
+    modes = graph_types[args.mode]
     restarts: dict[tuple[str, str], tuple[list, list]] = {}
     for graph_type in modes:
         log_dir = work / graph_type.label

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from bubble_ros.nodes.params import ParameterError
@@ -27,13 +28,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from bubble_ros.core.errors import FilmError
+    from bubble_ros.core.scene import InputSource, load_scene
     from bubble_ros.nodes.simulator import SimulatorNode
     from bubble_ros.nodes.skeleton_publisher import SkeletonPublisherNode
     from bubble_ros.nodes.stabilizer import StabilizerNode
     from bubble_ros.nodes.visualizer import VisualizerNode
-
-    from bubble_ros.core.errors import FilmError
-    from bubble_ros.core.scene import InputSource, load_scene
 
     try:
         scene = load_scene(args.scene)
@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         rrd.unlink()
     configure_middleware()
     rclpy.init()
-    nodes = []
+    nodes: list[Node] = []
+    graph: tuple[SkeletonPublisherNode, StabilizerNode, SimulatorNode, VisualizerNode] | None = None
     started = time.monotonic()
     try:
         def p(**kw):
@@ -62,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
         simulator = SimulatorNode(parameter_overrides=p(scene=args.scene))
         visualizer = VisualizerNode(parameter_overrides=p(
             output="save_and_connect" if args.spawn else "save", rrd_path=str(rrd), film_interval_s=0.04))
-        nodes = [skeleton, stabilizer, simulator, visualizer]
+        graph = (skeleton, stabilizer, simulator, visualizer)
+        nodes = list(graph)
         executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)
@@ -80,14 +82,14 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         summary = None
-        if len(nodes) == 4:
-            sim = nodes[2]
+        if graph is not None:
+            skel_node, stab_node, sim, vis_node = graph
             snap = sim.driver.simulation.snapshot()
             summary = (f"bubble_demo: scene '{sim.scene_name}', gesture '{args.gesture}': "
-                       f"{nodes[0].published} skeletons -> {nodes[1].published} wand poses -> "
+                       f"{skel_node.published} skeletons -> {stab_node.published} wand poses -> "
                        f"{sim.driver.counters.frames} film frames ({sim.driver.simulation.time:.2f} simulated s, "
                        f"{snap.positions.shape[0]} particles, {len(snap.film_states)} film(s), "
-                       f"solution {snap.solution_level:.2f}) -> {nodes[3].meshes} meshes in Rerun; "
+                       f"solution {snap.solution_level:.2f}) -> {vis_node.meshes} meshes in Rerun; "
                        f"wall {time.monotonic() - started:.1f} s")
         for node in nodes:
             node.destroy_node()

@@ -30,13 +30,19 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Callable, IO
+from typing import IO
 
-from bubble_ros.apps.installation_config import (InstallationConfig, InstallationError, NodeConfig, RestartPolicy,
-                                                 load_config)
+from bubble_ros.apps.installation_config import (
+    InstallationConfig,
+    InstallationError,
+    NodeConfig,
+    RestartPolicy,
+    load_config,
+)
 from bubble_ros.apps.processes import wait_or_kill
 from bubble_ros.nodes.standby import ENV as STANDBY_ENV, START as STANDBY_START
 
@@ -77,6 +83,12 @@ class Child:
     def pid(self) -> int | None:
         return self.proc.pid if self.proc is not None and self.proc.poll() is None else None
 
+    def process(self) -> subprocess.Popen:
+        """The process of a RUNNING or STOPPING child (every child in those states has one)."""
+        if self.proc is None:
+            raise InstallationError(f"{self.node.name} has no process in state {self.state.value}")
+        return self.proc
+
     @property
     def standby_pid(self) -> int | None:
         return self.standby.pid if self.standby is not None and self.standby.poll() is None else None
@@ -97,12 +109,12 @@ class HeartbeatMonitor:
 
     def __init__(self, domain: int, clock: Callable[[], float] = time.monotonic) -> None:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
         from bubble_ros.nodes import qos
         from bubble_ros.nodes.runner import configure_middleware
-        from diagnostic_msgs.msg import DiagnosticArray
 
         configure_middleware()
         self._rclpy = rclpy
@@ -204,26 +216,28 @@ class Supervisor:
                     child.last_heartbeat = beat
         for child in self.children:
             if child.state is ChildState.RUNNING:
-                returncode = child.proc.poll()
+                proc = child.process()
+                returncode = proc.poll()
                 if returncode is not None:
                     self._on_exit(child, returncode, describe_exit(returncode))
                     continue
                 hung = self._hung(child, now)
                 if hung:
-                    LOG.warning(f"{child.node.name} (pid {child.proc.pid}) looks hung: {hung}; stopping it")
+                    LOG.warning(f"{child.node.name} (pid {proc.pid}) looks hung: {hung}; stopping it")
                     child.reason = hung
                     self._send_stop(child, now)
                 elif child.failures and now - child.started_at >= self.config.backoff.stable_after_s:
                     LOG.info(f"{child.node.name} stable for {self.config.backoff.stable_after_s:g} s: backoff reset")
                     child.failures = 0
             elif child.state is ChildState.STOPPING:
-                returncode = child.proc.poll()
+                proc = child.process()
+                returncode = proc.poll()
                 if returncode is not None:
                     self._on_exit(child, returncode, child.reason)
                 elif now >= child.stop_deadline:
-                    LOG.warning(f"{child.node.name} (pid {child.proc.pid}) ignored SIGINT for "
+                    LOG.warning(f"{child.node.name} (pid {proc.pid}) ignored SIGINT for "
                                 f"{self.config.stop_timeout_s:g} s: SIGKILL")
-                    child.proc.kill()
+                    proc.kill()
                     child.stop_deadline = float("inf")
             elif child.state is ChildState.WAITING and now >= child.next_start_at:
                 self._start(child)
@@ -295,6 +309,7 @@ class Supervisor:
         self._standby_pid_path(child).unlink(missing_ok=True)
         if standby is None or standby.poll() is not None:
             return None
+        assert standby.stdin is not None  # a standby is started with stdin=PIPE
         try:
             standby.stdin.write(STANDBY_START + b"\n")
             standby.stdin.close()
@@ -353,22 +368,23 @@ class Supervisor:
         for child in self.children:  # a standby ends at the end of its stdin
             if child.standby is not None:
                 if child.standby.poll() is None:
+                    assert child.standby.stdin is not None  # a standby is started with stdin=PIPE
                     child.standby.stdin.close()
                     child.standby.send_signal(signal.SIGINT)
                 self._standby_pid_path(child).unlink(missing_ok=True)
-        alive = [c for c in self.children if c.proc is not None and c.proc.poll() is None]
-        for child in alive:
-            child.proc.send_signal(signal.SIGINT)
+        alive = [(c, c.proc) for c in self.children if c.proc is not None and c.proc.poll() is None]
+        for _, proc in alive:
+            proc.send_signal(signal.SIGINT)
         deadline = now + self.config.stop_timeout_s
-        while any(c.proc.poll() is None for c in alive) and self.clock() < deadline:
+        while any(proc.poll() is None for _, proc in alive) and self.clock() < deadline:
             time.sleep(0.05)
-        for child in alive:
-            if child.proc.poll() is None:
-                LOG.warning(f"{child.node.name} (pid {child.proc.pid}) still running after "
+        for child, proc in alive:
+            if proc.poll() is None:
+                LOG.warning(f"{child.node.name} (pid {proc.pid}) still running after "
                             f"{self.config.stop_timeout_s:g} s: SIGKILL")
-                child.proc.kill()
-            child.proc.wait()
-            LOG.info(f"{child.node.name} stopped ({describe_exit(child.proc.returncode)})")
+                proc.kill()
+            proc.wait()
+            LOG.info(f"{child.node.name} stopped ({describe_exit(proc.returncode)})")
         for child in self.children:
             if child.standby is not None:
                 wait_or_kill(child.standby, max(0.1, deadline - self.clock()))

@@ -82,7 +82,8 @@ def measure(footprint_bytes: int = 384 * 2**20, repeats: int = 7) -> Bandwidth:
 def format_table(rows: list[Bandwidth]) -> str:
     """Markdown table of bandwidths, one row per footprint."""
     out = [
-        f"| footprint | numpy copy | numpy triad | numba triad 1 thread | numba triad {numba.get_num_threads()} threads |",
+        "| footprint | numpy copy | numpy triad | numba triad 1 thread | "
+        f"numba triad {numba.get_num_threads()} threads |",
         "|---:|---:|---:|---:|---:|",
     ]
     for r in rows:

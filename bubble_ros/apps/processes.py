@@ -11,9 +11,10 @@ import os
 import signal
 import subprocess
 import sys
+from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import yaml
 
@@ -72,8 +73,9 @@ class NodeProcess:
 
     def __init__(self, executable: str, params: Mapping[str, Any], domain: int, log_path: Path, *,
                  params_files: Sequence[str | Path] = (), args: Sequence[str] = (), cwd: Path | None = None,
-                 append: bool = False) -> None:
+                 append: bool = False, env: Mapping[str, str] | None = None) -> None:
         self.executable = executable
+        self.env = dict(env or {})           # extra environment variables of the child
         self.params = dict(params)
         self.params_files = tuple(params_files)
         self.args = tuple(args)
@@ -97,7 +99,7 @@ class NodeProcess:
     def start(self) -> None:
         """Start the process (again) with ROS_DOMAIN_ID and unbuffered output; the child holds the log open."""
         cmd = self.command()
-        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1")
+        env = dict(os.environ, **self.env, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED="1")
         mode = "a" if self.append or self.proc is not None else "w"
         with open(self.log_path, mode) as log:
             log.write(f"--- {datetime.now(timezone.utc).isoformat()} start: {' '.join(cmd)}\n")

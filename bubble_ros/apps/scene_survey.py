@@ -31,18 +31,20 @@ import platform
 import shlex
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numba
 import numpy as np
 from numba import njit, prange
 
 from bubble_ros.apps.bench_film import KD, H, check_against_oracle, make_problem, scene_control, write_doc
+from bubble_ros.apps.doc_blocks import README, replace_block
 from bubble_ros.core.effects.base import EFFECT_MODULES
 from bubble_ros.core.errors import FilmError
+from bubble_ros.core.model import Control
 from bubble_ros.core.scene import IntegratorKind, Scene, available_scenes, load_scene
 from bubble_ros.core.simulation import Simulation
 
@@ -285,7 +287,7 @@ def _stage_names(sim: Simulation) -> list[str]:
     return [*FRAME_STAGES, *(name for name, _ in sim.effects), "integrate"]
 
 
-def _step_row(row: Row, sim: Simulation, ctl: object, timed: bool) -> None:
+def _step_row(row: Row, sim: Simulation, ctl: Control, timed: bool) -> None:
     """One frame of one row at its thread count; a FilmError ends the row (recorded, never raised)."""
     numba.set_num_threads(row.threads)
     before = dict(sim.counters)
@@ -344,9 +346,9 @@ def survey_scene(name: str, settings: Settings, progress: Callable[[str], None] 
     for k in range(settings.warmup + settings.frames):
         timed = k >= settings.warmup
         ctl = scene_control(base, (k + 1) * frame_dt)
-        for row, sim in sims:
-            if sim is not None and not row.error:
-                _step_row(row, sim, ctl, timed)
+        for row, stepped in sims:
+            if stepped is not None and not row.error:
+                _step_row(row, stepped, ctl, timed)
         if timed:
             t_ref = ref.time_substep()
             for row, _ in sims:
@@ -439,6 +441,29 @@ def format_tables(results: Sequence[SceneResult], baseline: dict[tuple[str, str,
             total = 1e3 * sum(r.stages.values())
             cells = [_f(1e3 * r.stages[c], 2) if c in r.stages else "—" for c in cols]
             out.append(f"| {res.scene} | {r.config.value} | {r.threads} | {_f(total)} | " + " | ".join(cells) + " |")
+    return out
+
+
+def summary_table(results: Sequence[SceneResult], baseline: dict[tuple[str, str, int], float] | None = None
+                  ) -> list[str]:
+    """README's short table: per scene and thread count of the first configuration, ms per frame, real-time
+    factor, reference substeps per frame and, with a baseline file, how many times fewer than there."""
+    head = "| scene | particles | threads | substeps/frame | ms/frame | real-time factor | ref substeps/frame |"
+    rule = "|---|---:|---:|---:|---:|---:|---:|"
+    if baseline is not None:      # against the baseline's one-thread row (its 2-thread rows may be contended)
+        head += " ref substeps/frame before (baseline file, 1 thread) | × fewer |"
+        rule += "---:|---:|"
+    out = [head, rule]
+    for res in results:
+        for r in res.rows:
+            if not r.walls or r.config is not res.rows[0].config:
+                continue
+            line = (f"| {res.scene} | {r.particles} | {r.threads} | {np.median(r.substeps):.0f} | {_f(r.ms)} | "
+                    f"{_f(rtf(res.frame_dt, r.ms), 2)}× | {_f(r.ref_substeps, 0)} |")
+            if baseline is not None:
+                before = baseline.get((res.scene, "shipped", 1), math.nan)
+                line += f" {_f(before, 0)} | {_f(before / r.ref_substeps, 2)}× |"
+            out.append(line)
     return out
 
 
@@ -535,7 +560,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="bubble_scene_survey", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", default="", help="comma-separated scene names (default: every shipped scene)")
-    ap.add_argument("--configs", default="shipped,air_mass",
+    ap.add_argument("--configs", default="shipped",
                     help=f"configurations, the first is the baseline ({', '.join(c.value for c in Config)})")
     ap.add_argument("--threads", default=None,
                     help="numba thread counts, side by side (default 1,2, or 1 when numba's pool has one thread)")
@@ -592,6 +617,9 @@ def main(argv: list[str] | None = None) -> int:
         env = os.environ.get("NUMBA_NUM_THREADS")
         cmd = (f"NUMBA_NUM_THREADS={env} " if env else "") + shlex.join(["bubble_scene_survey", *raw])
         write_doc([f"`{cmd}`", "", *lines], tool=DOC_TOOL)
+        replace_block(README, [f"`{cmd}` — {lines[0]}", "", *summary_table(results, baseline), "",
+                                f"load average at end {loadavg()}; every column and the per-stage split: "
+                                "docs/speed.md, *Shipped scenes*."], DOC_TOOL)
     failed = [r for res in results for r in res.rows if not r.finite]
     return 1 if failed else 0
 

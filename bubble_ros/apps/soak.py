@@ -20,11 +20,12 @@ import statistics
 import sys
 import time
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from enum import Enum
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -197,11 +198,11 @@ class Probe:
 
     def __init__(self, domain: int) -> None:
         import rclpy
+        from bubble_ros_msgs.msg import FilmMesh, WandPair
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
 
         from bubble_ros.nodes import qos
-        from bubble_ros_msgs.msg import FilmMesh, WandPair
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -354,7 +355,7 @@ class Soak:
 
     def sample(self) -> Sample:
         """Spin the probe until the next sampling time, then read RSS, liveness and the window's counts."""
-        assert self.probe is not None and self._last_sample is not None
+        assert self.probe is not None and self._last_sample is not None and self._t0 is not None
         self.probe.spin_for(max(0.0, self._last_sample + self.config.sample_s - time.monotonic()))
         now = time.monotonic()
         alive = {p.name: p.alive() for p in self.procs.values()}
@@ -420,7 +421,7 @@ def summarise(config: SoakConfig, samples: list[Sample], procs: Iterable[SoakPro
     """The figures of a run: RSS baseline (first sample at or after baseline_s) vs end, rates per window."""
     processes = []
     for p in procs:
-        series = [(s.t_s, s.rss_kb.get(p.name)) for s in samples if s.rss_kb.get(p.name)]
+        series = [(s.t_s, kb) for s in samples if (kb := s.rss_kb.get(p.name))]
         base = next((kb for t, kb in series if t >= config.baseline_s), series[0][1] if series else None)
         end = series[-1][1] if series else None
         peak = max((kb for _, kb in series), default=None)

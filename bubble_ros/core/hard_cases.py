@@ -10,9 +10,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import time as _time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
@@ -139,34 +140,34 @@ class Track:
         """Duration rounded to whole frames (at least one), so jumps and stops land on frames."""
         return max(round(duration / self.frame_dt), 1) * self.frame_dt
 
-    def _add(self, duration: float, pos: PathFn, vel: PathFn) -> "Track":
+    def _add(self, duration: float, pos: PathFn, vel: PathFn) -> Track:
         t0, t1 = self._t, self._t + duration
         self.segments.append(_Segment(t0, t1, pos, vel))
         self._p, self._v, self._t = np.array(pos(t1), float), np.array(vel(t1), float), t1
         return self
 
-    def hold(self, duration: float) -> "Track":
+    def hold(self, duration: float) -> Track:
         """Stand still."""
         p = self._p.copy()
-        return self._add(self._grid(duration), lambda t, p=p: p, lambda t: np.zeros(3))
+        return self._add(self._grid(duration), lambda t: p, lambda t: np.zeros(3))
 
-    def hold_until(self, t_end: float) -> "Track":
+    def hold_until(self, t_end: float) -> Track:
         """Stand still until t_end (no-op if already past it)."""
         return self.hold(t_end - self._t) if t_end - self._t >= 0.5 * self.frame_dt else self
 
-    def min_jerk(self, target: Sequence[float] | np.ndarray, duration: float) -> "Track":
+    def min_jerk(self, target: Sequence[float] | np.ndarray, duration: float) -> Track:
         """Minimum-jerk move to target (zero speed and acceleration at both ends)."""
         a, b, t0, T = self._p.copy(), np.asarray(target, float), self._t, self._grid(duration)
         return self._add(T, lambda t: a + (b - a) * _mj((t - t0) / T),
                          lambda t: (b - a) * (_mj_rate((t - t0) / T) / T))
 
-    def linear(self, target: Sequence[float] | np.ndarray, duration: float) -> "Track":
+    def linear(self, target: Sequence[float] | np.ndarray, duration: float) -> Track:
         """Constant-velocity move to target (a one-frame linear move is a jump)."""
         a, b, t0, T = self._p.copy(), np.asarray(target, float), self._t, self._grid(duration)
         vel = (b - a) / T
         return self._add(T, lambda t: a + vel * (t - t0), lambda t: vel)
 
-    def velocity_ramp(self, v_to: Sequence[float] | np.ndarray, duration: float) -> "Track":
+    def velocity_ramp(self, v_to: Sequence[float] | np.ndarray, duration: float) -> Track:
         """Blend the velocity to v_to with a minimum-jerk profile over duration (0 = instant step)."""
         a, v0, v1, t0 = self._p.copy(), self._v.copy(), np.asarray(v_to, float), self._t
         if duration <= 0.0:
@@ -176,17 +177,17 @@ class Track:
         return self._add(T, lambda t: a + v0 * (t - t0) + (v1 - v0) * (T * _mj_integral((t - t0) / T)),
                          lambda t: v0 + (v1 - v0) * _mj((t - t0) / T))
 
-    def cruise(self, duration: float) -> "Track":
+    def cruise(self, duration: float) -> Track:
         """Keep the current velocity."""
         a, v, t0 = self._p.copy(), self._v.copy(), self._t
         return self._add(self._grid(duration), lambda t: a + v * (t - t0), lambda t: v)
 
-    def stop(self) -> "Track":
+    def stop(self) -> Track:
         """Dead stop: the velocity drops to zero at once (position continuous)."""
         self._v = np.zeros(3)
         return self
 
-    def custom(self, duration: float, pos: PathFn, vel: PathFn) -> "Track":
+    def custom(self, duration: float, pos: PathFn, vel: PathFn) -> Track:
         """A segment of given offset and velocity functions of absolute time."""
         return self._add(self._grid(duration), pos, vel)
 
@@ -355,7 +356,8 @@ def bad_values(tool: ToolParams, *, frame_dt: float = 0.02, valid_between: int =
             arr = np.array(getattr(last, name), float)
             arr[k % 3] = value
             k += 1
-            yield dataclasses.replace(last, **{name: arr})
+            changed: dict[str, Any] = {name: arr}
+            yield dataclasses.replace(last, **changed)
             for _ in range(valid_between):
                 last = next(valid)
                 yield last
@@ -364,7 +366,8 @@ def bad_values(tool: ToolParams, *, frame_dt: float = 0.02, valid_between: int =
 
 def blow_and_close_schedule(duration: float = 120.0, dip_every: int = 3) -> list[float]:
     """Times (s) at which the blow_and_close loop has closed the wands (one bubble expected per close)."""
-    t, closes, cycle = 1.0, [], 0
+    t, cycle = 1.0, 0
+    closes: list[float] = []
     while True:
         t_close = t + 0.6 + 1.3
         if t_close > duration:
@@ -424,8 +427,13 @@ def random_smooth(tool: ToolParams, *, seed: int, peak_speed: float = 2.0, durat
 
         top = max(float(np.linalg.norm(raw(t)[1])) for t in grid)
         scale = peak_speed / max(top, 1e-12)
-        tracks.append(Track(frame_dt).custom(duration, lambda t, raw=raw, c=scale: c * raw(t)[0],
-                                             lambda t, raw=raw, c=scale: c * raw(t)[1]))
+
+        def position(t: float, raw=raw, c: float = scale) -> np.ndarray:
+            return c * raw(t)[0]
+
+        def velocity(t: float, raw=raw, c: float = scale) -> np.ndarray:
+            return c * raw(t)[1]
+        tracks.append(Track(frame_dt).custom(duration, position, velocity))
     yield from controls_from_tracks(f, tracks[0], tracks[1], frame_dt, duration)
 
 

@@ -11,6 +11,12 @@ A lumped particle cannot carry a k-dependent mass, so one k is chosen per partic
   exactly; shorter waves then carry too much air).
 
 The inertia enters only `Model.inv_mass` (1 / (m_water + m_air)); weights and drag use `Model.mass`.
+
+The air load follows the areas, so it changes every frame. `reload_air_inertia` changes it as a variable-mass
+body must: air a particle takes on starts at rest, so its momentum is kept (v scaled by m_old / m_new); air it
+sheds leaves at its speed (v kept). Keeping v when the inertia grows would add ½ Δm v² of kinetic energy per
+frame — a parametric pump (a fast particle in a stretching patch gets heavier and so gains energy, and stretches
+the patch further) that blew fig8 / fig12a / fig12b up before the pressure drag (effects/air_drag.py) masked it.
 """
 from __future__ import annotations
 
@@ -26,18 +32,41 @@ HEX_SPACING = math.sqrt(2.0 / math.sqrt(3.0))   # dx = HEX_SPACING * sqrt(A) on 
 
 
 @njit(cache=True)
+def _air_of(area, wavenumber, rho_air):  # pragma: no cover - numba
+    """2 rho_air A / k of one particle, k = wavenumber or the mesh's pi / dx."""
+    a = max(area, 0.0)
+    if wavenumber > 0.0:
+        return 2.0 * rho_air * a / wavenumber
+    return 2.0 * rho_air * a * (HEX_SPACING * math.sqrt(a)) / math.pi
+
+
+@njit(cache=True)
 def _air_loaded(mass, inv_mass, area, wavenumber, rho_air, out):  # pragma: no cover - numba
     """out_i = 1 / (m_i + 2 rho_air A_i / k_i) for free particles (inv_mass > 0), 0 for kinematic ones."""
     for i in range(mass.shape[0]):
         if inv_mass[i] == 0.0:
             out[i] = 0.0
             continue
-        a = max(area[i], 0.0)
-        if wavenumber > 0.0:
-            air = 2.0 * rho_air * a / wavenumber
-        else:
-            air = 2.0 * rho_air * a * (HEX_SPACING * math.sqrt(a)) / math.pi
-        out[i] = 1.0 / (mass[i] + air)
+        out[i] = 1.0 / (mass[i] + _air_of(area[i], wavenumber, rho_air))
+
+
+@njit(cache=True)
+def _reload(mass, inv_mass, area, v, wavenumber, rho_air):  # pragma: no cover - numba
+    """inv_mass_i ← 1 / (m_i + m_air,i) in place; an air-loaded particle whose inertia grows keeps its momentum."""
+    for i in range(mass.shape[0]):
+        w = inv_mass[i]
+        if w == 0.0:
+            continue
+        new = mass[i] + _air_of(area[i], wavenumber, rho_air)
+        old = 1.0 / w
+        # old == mass (inv_mass = 1 / m exactly): a new, freed or refilled particle, whose air the topology
+        # code dropped, not the film: it gets its air back at its speed
+        if new > old and w < 1.0 / mass[i]:
+            s = old / new
+            v[i, 0] *= s
+            v[i, 1] *= s
+            v[i, 2] *= s
+        inv_mass[i] = 1.0 / new
 
 
 def air_mass(area: np.ndarray, wavenumber: float = 0.0, rho_air: float = AIR_DENSITY) -> np.ndarray:
@@ -59,6 +88,22 @@ def air_loaded_inv_mass(mass: np.ndarray, inv_mass: np.ndarray, area: np.ndarray
     res = np.empty_like(m) if out is None else out
     _air_loaded(m, np.ascontiguousarray(inv_mass, dtype=np.float64), a, float(wavenumber), float(rho_air), res)
     return res
+
+
+def reload_air_inertia(mass: np.ndarray, inv_mass: np.ndarray, area: np.ndarray, v: np.ndarray,
+                       wavenumber: float = 0.0, rho_air: float = AIR_DENSITY) -> None:
+    """Per frame, in place: inv_mass ← 1 / (m + m_air(area)) of free particles and, where an air-loaded particle's
+    inertia grows, v ← v m_old / m_new (momentum kept, kinetic energy never raised; see module docstring)."""
+    _check(wavenumber, rho_air)
+    n = np.shape(mass)[0]
+    if np.shape(inv_mass) != (n,) or np.shape(area) != (n,) or np.shape(v) != (n, 3):
+        raise FilmError(f"air_mass: inv_mass {np.shape(inv_mass)}, area {np.shape(area)} and v {np.shape(v)} "
+                        f"must match mass ({n},) / ({n}, 3)")
+    for name, arr in (("inv_mass", inv_mass), ("v", v)):
+        if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and arr.flags.c_contiguous):
+            raise FilmError(f"air_mass: {name} must be a C-contiguous float64 array (updated in place)")
+    _reload(np.ascontiguousarray(mass, dtype=np.float64), inv_mass, np.ascontiguousarray(area, dtype=np.float64), v,
+            float(wavenumber), float(rho_air))
 
 
 def _check(wavenumber: float, rho_air: float) -> None:

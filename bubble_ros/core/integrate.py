@@ -7,9 +7,11 @@ driver places them.
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -333,61 +335,192 @@ def implicit_euler(x: np.ndarray, v: np.ndarray, f: np.ndarray, mass: np.ndarray
 # ---------------------------------------------------------------- one frame
 
 
+@njit(cache=True, parallel=True)
+def relaxed_euler(x, v, f, inv_mass, h, target, normal, quadratic, active, decay):  # pragma: no cover - numba
+    """symplectic_euler after the exact air-drag relaxation (model.Relaxation) of the velocity the substep
+    starts from: v ← u + R(v − u) + h f/m, x += h v. Relaxing before the kick keeps the drag's slip at the
+    physical balance of drag and spring force (relaxing after would erase the kick and let the film slip)."""
+    for i in prange(x.shape[0]):
+        w = inv_mass[i]
+        if w == 0.0:
+            continue
+        vx = v[i, 0]
+        vy = v[i, 1]
+        vz = v[i, 2]
+        if active[i]:
+            vx, vy, vz = relaxed_velocity(vx, vy, vz, target[i, 0], target[i, 1], target[i, 2], normal[i, 0],
+                                          normal[i, 1], normal[i, 2], quadratic[i], h, decay)
+        vx += h * w * f[i, 0]
+        vy += h * w * f[i, 1]
+        vz += h * w * f[i, 2]
+        v[i, 0] = vx
+        v[i, 1] = vy
+        v[i, 2] = vz
+        x[i, 0] += h * vx
+        x[i, 1] += h * vy
+        x[i, 2] += h * vz
+
+
+@njit(cache=True, inline="always")
+def relaxed_velocity(vx, vy, vz, tx, ty, tz, nx, ny, nz, k, h, decay):  # pragma: no cover - numba
+    """One particle's velocity after the exact linear decay toward (tx, ty, tz) and the exact step of the
+    normal pressure drag dw/dt = −k w|w| along (nx, ny, nz)."""
+    rx = (vx - tx) * decay
+    ry = (vy - ty) * decay
+    rz = (vz - tz) * decay
+    if k > 0.0:
+        wn = rx * nx + ry * ny + rz * nz
+        if wn != 0.0:
+            dw = wn / (1.0 + k * abs(wn) * h) - wn
+            rx += dw * nx
+            ry += dw * ny
+            rz += dw * nz
+    return tx + rx, ty + ry, tz + rz
+
+
+@njit(cache=True)
+def relax_velocities(v, inv_mass, h, target, normal, quadratic, active, decay):  # pragma: no cover - numba
+    """The relaxation alone (before an implicit step, whose solve does not include the drag)."""
+    for i in range(v.shape[0]):
+        if inv_mass[i] == 0.0 or not active[i]:
+            continue
+        v[i, 0], v[i, 1], v[i, 2] = relaxed_velocity(v[i, 0], v[i, 1], v[i, 2], target[i, 0], target[i, 1],
+                                                     target[i, 2], normal[i, 0], normal[i, 1], normal[i, 2],
+                                                     quadratic[i], h, decay)
+
+
+@njit(cache=True)
+def glide(x, indices, start, target, fraction):  # pragma: no cover - numba
+    """x[indices] = start + fraction (target − start): kinematic particles on their way within a frame."""
+    for k in range(indices.shape[0]):
+        i = indices[k]
+        for c in range(3):
+            x[i, c] = start[k, c] + fraction * (target[k, c] - start[k, c])
+
+
+def inertia(model: Model) -> np.ndarray:
+    """Per-particle inertia of the implicit system matrix: 1 / inv_mass where free (water + the entrained air of
+    tool.air_mass, which lives only in inv_mass), the water mass on kinematic rows (identity there anyway)."""
+    free = model.inv_mass > 0.0
+    out = model.mass.copy()
+    out[free] = 1.0 / model.inv_mass[free]
+    return out
+
+
 @dataclass(frozen=True)
 class FrameReport:
-    """What one frame took: substeps, whether the bound was clamped, the largest bound seen, CG work."""
+    """What one frame took: substeps, whether the bound was clamped, the bound, CG work."""
 
     substeps: int
     clamped: bool
     omega_sq: float
     damping: float
     cg_iterations: int
+    required: int = 0
 
 
-def _bounds(effects: Sequence[Any], model: Model, state: State) -> tuple[float, float]:
-    omega_sq = float(sum(e.omega_sq_bound(model, state) for e in effects))
-    damping = float(sum(e.damping_rate(model, state) for e in effects))
-    return omega_sq, damping
+@dataclass(frozen=True)
+class FrameOptions:
+    """How advance_frame integrates (scene `integrator` section): method, bound safety, substep limits."""
+
+    integrator: Integrator = Integrator.SEMI_IMPLICIT
+    safety: float = 0.8
+    max_substeps: int = DEFAULT_MAX_SUBSTEPS
+    implicit_substeps: int = 1
+    refine: int = 1                  # the plausibility guard's redo: refine × the bound's substeps
+
+
+def _timed(timings: dict[str, float] | None, key: str, t0: float) -> float:
+    t1 = time.perf_counter()
+    if timings is not None:
+        timings[key] = timings.get(key, 0.0) + (t1 - t0)
+    return t1
+
+
+def frame_work(model: Model, state: State, control: Control, effects: Sequence[Any], frame_dt: float,
+               forces: np.ndarray, timings: dict[str, float] | None = None) -> None:
+    """Every effect's once-per-frame work, in scene order, after the air velocity is reset; `forces` (zeroed
+    here) collects the frame-constant forces."""
+    state.air_velocity = np.zeros((model.n_particles, 3))
+    forces[:] = 0.0
+    for e in effects:
+        t0 = time.perf_counter()
+        e.frame(model, state, control, forces, frame_dt)
+        _timed(timings, e.name, t0)
+
+
+def frame_plan(model: Model, state: State, effects: Sequence[Any], frame_dt: float,
+               options: FrameOptions) -> tuple[int, float, SubstepPlan, float, float]:
+    """(n, h, plan, ω², c) of this frame: the per-substep effects' summed bound, × refine for the guard."""
+    refine = max(int(options.refine), 1)
+    if options.integrator is Integrator.IMPLICIT:
+        n = max(int(options.implicit_substeps), 1) * refine
+        return n, frame_dt / n, SubstepPlan(n, n, False, frame_dt / n), 0.0, 0.0
+    stiff = [e for e in effects if e.per_substep]
+    omega_sq = float(sum(e.omega_sq_bound(model, state) for e in stiff))
+    damping = float(sum(e.damping_rate(model, state) for e in stiff))
+    plan = substep_plan(frame_dt, omega_sq, damping, options.safety, options.max_substeps * refine)
+    n, h = max(int(plan.n), 1) * refine, float(plan.h) / refine
+    if plan.clamped:
+        # The bound asks for more than max_substeps: keep the stable step and let the film lag this frame
+        # (n·h < frame_dt of film time; kinematic particles still reach their target).
+        h = min(h, max_stable_step(omega_sq, damping, options.safety))
+    return n, h, plan, omega_sq, damping
 
 
 def advance_frame(model: Model, state: State, control: Control, effects: Sequence[Any], frame_dt: float,
                   integrator: Integrator = Integrator.SEMI_IMPLICIT, safety: float = 0.8,
-                  max_substeps: int = DEFAULT_MAX_SUBSTEPS, recheck_every: int = 8,
-                  forces: np.ndarray | None = None) -> FrameReport:
-    """Advance one frame. Semi-implicit: substeps from the bound, re-planned every `recheck_every`
-    substeps (stiffness can grow inside a frame); implicit: one Newton step over the whole frame."""
-    f = np.zeros_like(state.x) if forces is None else forces
-    if integrator is Integrator.IMPLICIT:
-        f[:] = 0.0
+                  max_substeps: int = DEFAULT_MAX_SUBSTEPS, forces: np.ndarray | None = None, *,
+                  implicit_substeps: int = 1, refine: int = 1, kinematic_target: np.ndarray | None = None,
+                  frame_forces: np.ndarray | None = None, timings: dict[str, float] | None = None) -> FrameReport:
+    """Advance one frame: the effects' per-frame work, then substeps of the per-substep effects' forces plus the
+    frame-constant forces, integrated semi-implicitly (step from the bound) or implicitly (Newton + PCG, a
+    fixed count), with the air drag's exact relaxation. Kinematic boundary particles glide onto
+    `kinematic_target` (model.boundary order) over the substeps. The one loop the simulator runs."""
+    options = FrameOptions(integrator, safety, max_substeps, implicit_substeps, refine)
+    n_particles = model.n_particles
+    if n_particles == 0:
         for e in effects:
-            e.apply(model, state, control, f, frame_dt)
-        jacobians = [e.jacobian(model, state) for e in effects if hasattr(e, "jacobian")]
-        report = implicit_euler_multi(state.x, state.v, f, model.mass, model.inv_mass, model.ring_ptr,
-                                      model.ring_nbr, jacobians, frame_dt)
+            e.idle(frame_dt)
         state.time += frame_dt
-        return FrameReport(1, False, 0.0, 0.0, report.iterations)
-    if recheck_every < 1:
-        raise FilmError(f"recheck_every = {recheck_every!r} must be >= 1")
-    remaining = frame_dt
-    used = 0
-    clamped = False
-    worst_omega_sq = 0.0
-    worst_damping = 0.0
-    while remaining > 0.0:
-        omega_sq, damping = _bounds(effects, model, state)
-        worst_omega_sq = max(worst_omega_sq, omega_sq)
-        worst_damping = max(worst_damping, damping)
-        plan = substep_plan(remaining, omega_sq, damping, safety, max(max_substeps - used, 1))
-        clamped = clamped or plan.clamped
-        batch = plan.n if plan.clamped else min(plan.n, recheck_every)
-        for _ in range(batch):
-            f[:] = 0.0
-            for e in effects:
-                e.apply(model, state, control, f, plan.h)
-            symplectic_euler(state.x, state.v, f, model.inv_mass, plan.h)
-        used += batch
-        remaining = 0.0 if batch == plan.n else remaining - batch * plan.h
-        if remaining <= 1e-9 * frame_dt:
-            remaining = 0.0
-    state.time += frame_dt
-    return FrameReport(used, clamped, worst_omega_sq, worst_damping, 0)
+        return FrameReport(0, False, 0.0, 0.0, 0)
+    f = np.zeros_like(state.x) if forces is None else forces
+    g = np.zeros_like(state.x) if frame_forces is None else frame_forces
+    frame_work(model, state, control, effects, frame_dt, g, timings)
+    n, h, plan, omega_sq, damping = frame_plan(model, state, effects, frame_dt, options)
+    stiff = [e for e in effects if e.per_substep]
+    implicit = integrator is Integrator.IMPLICIT
+    relax = next((r for r in (e.relaxation() for e in effects) if r is not None), None)
+    decay = math.exp(-relax.rate * h) if relax is not None else 1.0
+    b = model.boundary
+    gliding = kinematic_target is not None and b.shape[0] > 0
+    b_start = state.x[b] if gliding else None
+    cg = 0
+    t_start = state.time
+    for step in range(1, n + 1):
+        f[:] = g
+        for e in stiff:
+            t0 = time.perf_counter()
+            e.apply(model, state, control, f, h)
+            _timed(timings, e.name, t0)
+        t0 = time.perf_counter()
+        if implicit:
+            if relax is not None:
+                relax_velocities(state.v, model.inv_mass, h, relax.target, relax.normal, relax.quadratic,
+                                 relax.active, decay)
+            jacobians = [j for j in (e.jacobian(model, state) for e in stiff) if j is not None]
+            if not jacobians:
+                raise FilmError("the implicit integrator needs an effect with a spring Jacobian (surface_tension)")
+            cg += implicit_euler_multi(state.x, state.v, f, inertia(model), model.inv_mass, model.ring_ptr,
+                                       model.ring_nbr, jacobians, h).iterations
+        elif relax is None:
+            symplectic_euler(state.x, state.v, f, model.inv_mass, h)
+        else:
+            relaxed_euler(state.x, state.v, f, model.inv_mass, h, relax.target, relax.normal, relax.quadratic,
+                          relax.active, decay)
+        if gliding:      # kinematic wire particles glide onto the wire, whatever the integrator does
+            glide(state.x, b, b_start, kinematic_target, step / n)
+        state.time += h
+        _timed(timings, "integrate", t0)
+    state.time = t_start + frame_dt
+    return FrameReport(n, plan.clamped, omega_sq, damping, cg, plan.required)

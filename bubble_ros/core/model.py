@@ -6,7 +6,7 @@ a new film) builds a new Model and bumps `generation`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import IntEnum
 
 import numpy as np
@@ -95,6 +95,11 @@ class State:
         if self.film_burst_deadline.shape[0] == 0 and self.film_state.shape[0]:
             self.film_burst_deadline = np.zeros(self.film_state.shape[0])
 
+    def copy(self) -> State:
+        """An independent copy (every array copied), e.g. the plausibility guard's checkpoint."""
+        return State(**{f.name: (value.copy() if isinstance(value := getattr(self, f.name), np.ndarray) else value)
+                        for f in fields(self)})
+
 
 @dataclass
 class Control:
@@ -106,3 +111,16 @@ class Control:
     right_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     left_tracked: bool = True
     right_tracked: bool = True
+
+
+@dataclass
+class Relaxation:
+    """Exact relaxation of film velocities toward the air, fixed for one frame (air drag, applied in the
+    integration pass of every substep). The relative velocity r = v − target decays as r ← r·exp(−rate·h),
+    then its normal part w = r·n as w ← w / (1 + quadratic_i·|w|·h), the exact step of dw/dt = −k w|w|."""
+
+    target: np.ndarray             # (N,3) m/s, the air's velocity at each particle (wind included)
+    normal: np.ndarray             # (N,3) unit normals of this frame
+    quadratic: np.ndarray          # (N,) 1/m, k_i of the pressure drag (0: none)
+    active: np.ndarray             # (N,) bool, particles the air drags (alive and free)
+    rate: float = 0.0              # 1/s, linear drag

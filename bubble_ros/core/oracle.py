@@ -14,7 +14,7 @@ import numpy as np
 
 def csr_rows(ring_ptr: np.ndarray) -> np.ndarray:
     """Row (vertex) index of every CSR entry, int32 (nnz,)."""
-    counts = np.diff(ring_ptr.astype(np.int64))
+    counts: np.ndarray = np.diff(ring_ptr.astype(np.int64))
     return np.repeat(np.arange(counts.shape[0], dtype=np.int32), counts)
 
 

@@ -9,12 +9,16 @@ import dataclasses
 import math
 import types
 import typing
+from collections.abc import Mapping
 from enum import Enum
-from typing import Any, Mapping, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from bubble_ros.core.errors import FilmError
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")   # parameters are dataclasses
 
 # Kim & Park 2017 Table 2, by the key scenes and effects use for them (checked wherever they appear).
 TABLE2_RANGES: dict[str, tuple[float, float]] = {
@@ -86,7 +90,7 @@ def _coerce(where: str, hint: Any, value: Any) -> Any:
         args = typing.get_args(hint)
         if not isinstance(value, (list, tuple)) or len(value) != len(args):
             raise FilmError(f"{where} must be a list of {len(args)} numbers, got {value!r}")
-        return tuple(_coerce(f"{where}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(_coerce(f"{where}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value, strict=True)))
     return value
 
 

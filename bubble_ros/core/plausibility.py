@@ -23,7 +23,7 @@ class GuardParams:
     enabled: bool = True
     speed_factor: float = ranged(5.0, 1.0, 1e3)      # × the fastest wand speed of the last `window_s`
     speed_margin: float = ranged(10.0, 0.0, 1e3)     # m/s: gravity, tension waves, a snapping rim
-    max_stretch: float = ranged(100.0, 1.5, 1e6)     # edge length / rest length (a film stretches a lot before it thins out)
+    max_stretch: float = ranged(100.0, 1.5, 1e6)     # edge / rest length (a film stretches a lot before it thins out)
     window_s: float = ranged(0.5, 0.0, 10.0)         # s of wand-speed history the speed limit uses
     redo_factor: int = ranged(4, 2, 64)              # a redone frame takes this many times more substeps
 

@@ -5,11 +5,11 @@ A name resolves to `config/scenes/<name>.yaml` next to the package; effect modul
 """
 from __future__ import annotations
 
-import importlib.util
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -88,11 +88,6 @@ class Scene:
             return self.path.read_text()
         return yaml.safe_dump({"name": self.name, "description": self.description,
                                "effects": {k: dict(v) for k, v in self.effects.items()}}, sort_keys=False)
-
-    def missing_effect_modules(self) -> list[str]:
-        """Listed effects whose module is not installed yet (found without importing it)."""
-        return [n for n in self.effects
-                if importlib.util.find_spec(f"bubble_ros.core.effects.{EFFECT_MODULES[n]}") is None]
 
 
 def available_scenes() -> list[str]:

@@ -1,31 +1,37 @@
 """The film simulator: wire update, topology (pinch-off, new films, compaction), geometry, substepped effects.
 
 The step is built from exactly the scene's effects (via build_effect); nothing else here knows which
-effects exist. Integration comes from core.integrate (symplectic_euler, substep_plan). Effects may offer
-`remap(old_to_new)` (called before `rebuild` after a compaction), a module-level `link(effects)` (called
-once after all effects are built) and a `droplets` pool (stepped here when there are no film particles).
+effects exist. Each frame goes through core.integrate.advance_frame, the one integrator loop: the effects'
+per-frame work, then the substeps of the stiff ones (effects.base describes the protocol).
 """
 from __future__ import annotations
 
 import copy
 import dataclasses
-import importlib
-import sys
 import time as _time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import QhullError
 
-from bubble_ros.core.effects.base import Effect, build_effect
+from bubble_ros.core import integrate
+from bubble_ros.core.effects.base import Effect, EffectBase, build_effect
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.geometry import film_volumes, update_thickness, vertex_normals, voronoi_areas
-from bubble_ros.core.inertia import air_loaded_inv_mass
+from bubble_ros.core.inertia import reload_air_inertia
 from bubble_ros.core.model import Control, FilmState, Model, State
 from bubble_ros.core.plausibility import FrameCheck, WandSpeedHistory, check_frame
 from bubble_ros.core.scene import IntegratorKind, Scene
-from bubble_ros.core.tools import (WATER_DENSITY, Ring, Rope, SolutionControl, checked_control, film_arrays, make_wire,
-                                   slerp_on_loop)
+from bubble_ros.core.tools import (
+    WATER_DENSITY,
+    Ring,
+    Rope,
+    SolutionControl,
+    checked_control,
+    film_arrays,
+    make_wire,
+    slerp_on_loop,
+)
 from bubble_ros.core.topology import append_film, compact, empty_model_state
 
 
@@ -52,20 +58,12 @@ SEAT_TOLERANCE = 0.05   # m: first wand tips farther than this from the scene's 
 BURST_BOUND_S = 2.0     # s: deadline of a film that started to burst without one from an effect (e.g. the guard)
 
 
-def _load_integrate():
-    try:
-        return importlib.import_module("bubble_ros.core.integrate")
-    except ModuleNotFoundError as exc:
-        raise FilmError(f"the film integrator module bubble_ros.core.integrate is not available: {exc}") from None
-
-
 class Simulation:
     """Advances all films of one scene by fixed frames of scene.frame_dt with stability-bounded substeps."""
 
     def __init__(self, scene: Scene) -> None:
         self.scene = scene
         self.tool = scene.tool
-        self._integrate = _load_integrate()
         self.wire: Rope | Ring = make_wire(scene.tool)
         self.solution = SolutionControl.for_tool(scene.tool)
         self.model, self.state = empty_model_state()
@@ -91,12 +89,14 @@ class Simulation:
                 raise FilmError(f"effect {name!r} is listed by scene {scene.name!r} but its module is "
                                 f"missing: {exc}") from None
         self._link_effects()
-        self._frame_effects = [e for _, e in self.effects if callable(getattr(e, "frame", None))]
-        self._substep_effects = [(n, e) for n, e in self.effects if getattr(e, "per_substep", True)]
         self._forces = np.zeros((self.model.n_particles, 3))
-        self._implicit = scene.integrator.method is IntegratorKind.IMPLICIT
-        if self._implicit and not any(hasattr(e, "jacobian") for _, e in self.effects):
+        self._frame_forces = np.zeros((self.model.n_particles, 3))
+        self._integrator = integrate.Integrator.IMPLICIT if scene.integrator.method is IntegratorKind.IMPLICIT \
+            else integrate.Integrator.SEMI_IMPLICIT
+        if self._integrator is integrate.Integrator.IMPLICIT and \
+                all(type(e).jacobian is EffectBase.jacobian for _, e in self.effects):
             raise FilmError("integrator.method 'implicit' needs an effect with a spring Jacobian (surface_tension)")
+        self.last_report = integrate.FrameReport(0, False, 0.0, 0.0, 0)
         self._update_geometry()
 
     # ------------------------------------------------------------------ public API
@@ -135,7 +135,6 @@ class Simulation:
         for name, _ in self.effects:
             timings[name] = 0.0
         timings["integrate"] = 0.0
-        self._frame_work(ctl, dt, timings)
         bursting_before = self.state.film_state == FilmState.BURSTING
         self._guarded_substeps(ctl, dt, timings)
         self.counters["bursts"] += int(np.count_nonzero((self.state.film_state == FilmState.BURSTING)
@@ -185,33 +184,12 @@ class Simulation:
                 "droplet_radii": np.concatenate(rs).astype(np.float32)}
 
     def _link_effects(self) -> None:
-        """Call each effect module's `link(effects)` once (e.g. bursting reads the collisions' impacts)."""
+        """Each effect's `link` once all are built (e.g. bursting reads the collisions' burst requests)."""
         by_name = dict(self.effects)
-        linked: set[str] = set()
         for _, effect in self.effects:
-            module = sys.modules.get(type(effect).__module__)
-            link = getattr(module, "link", None)
-            if callable(link) and module.__name__ not in linked:
-                linked.add(module.__name__)
-                link(by_name)
+            effect.link(by_name)
 
     # ------------------------------------------------------------------ frame stages
-    def _step_droplets(self, dt: float) -> None:
-        """Advance the droplet pools of the effects directly (their apply is not called without particles)."""
-        for _, effect in self.effects:
-            pool = getattr(effect, "droplets", None)
-            if pool is not None and hasattr(pool, "step"):
-                pool.step(dt)
-
-    def _frame_work(self, ctl: Control, dt: float, timings: dict[str, float]) -> None:
-        """Once per frame: reset the air velocity, then each effect's per-frame work (air, in scene order)."""
-        self.state.air_velocity = np.zeros((self.model.n_particles, 3))
-        for name, effect in self.effects:
-            if effect in self._frame_effects:
-                ta = _time.perf_counter()
-                effect.frame(self.model, self.state, ctl, dt)
-                timings[name] += _time.perf_counter() - ta
-
     def _speed_limit(self, ctl: Control) -> float:
         """Fastest plausible film particle this frame: speed_factor × recent wand/wire speed + speed_margin."""
         b = self.model.boundary
@@ -232,8 +210,7 @@ class Simulation:
         limit = self._speed_limit(ctl)
         guard = self.guard.enabled and self.model.n_particles > 0
         saved = self._checkpoint() if guard else None
-        self._substeps(ctl, dt, timings)
-        self.state.time = t_start + dt
+        self._advance(ctl, dt, timings)
         if saved is None:
             if not (np.all(np.isfinite(self.state.x)) and np.all(np.isfinite(self.state.v))):
                 raise FilmError("film positions became non-finite; lower integrator.safety or enable the guard")
@@ -244,8 +221,7 @@ class Simulation:
         self.counters["guard_frames_redone"] += 1
         self._restore(saved)
         saved = self._checkpoint()
-        self._substeps(ctl, dt, timings, refine=self.guard.redo_factor)
-        self.state.time = t_start + dt
+        self._advance(ctl, dt, timings, refine=self.guard.redo_factor)
         self.last_check = self._check()
         if self.last_check.plausible(self.guard, limit):
             return
@@ -257,16 +233,14 @@ class Simulation:
 
     def _checkpoint(self) -> tuple[State, list[Effect], dict[str, float]]:
         """Deep copies of the evolving state and of the effects' own (the model is shared, never copied)."""
-        memo = {id(self.model): self.model}
-        return (copy.deepcopy(self.state, memo), copy.deepcopy([e for _, e in self.effects], memo),
+        memo = {id(self.model): self.model, id(self.state): self.state}
+        return (self.state.copy(), copy.deepcopy([e for _, e in self.effects], memo),
                 dict(self.solution.__dict__))
 
     def _restore(self, saved: tuple[State, list[Effect], dict[str, float]]) -> None:
         state, effects, solution = saved
         self.state = state
-        self.effects = [(name, e) for (name, _), e in zip(self.effects, effects)]
-        self._frame_effects = [e for _, e in self.effects if callable(getattr(e, "frame", None))]
-        self._substep_effects = [(n, e) for n, e in self.effects if getattr(e, "per_substep", True)]
+        self.effects = [(name, e) for (name, _), e in zip(self.effects, effects, strict=True)]
         self._link_effects()
         self.solution.__dict__.update(solution)
 
@@ -291,49 +265,17 @@ class Simulation:
             s.film_state[k] = FilmState.BURSTING
             self.counters["guard_films_burst"] += 1
 
-    def _substeps(self, ctl: Control, dt: float, timings: dict[str, float], refine: int = 1) -> None:
-        """The frame's substeps: per-substep effects' forces, then the integrator (refine × the bound's count)."""
-        model, state = self.model, self.state
-        if model.n_particles == 0:
-            self.substeps = 0
-            self._step_droplets(dt)
-            return
+    def _advance(self, ctl: Control, dt: float, timings: dict[str, float], refine: int = 1) -> None:
+        """One frame through integrate.advance_frame (refine × the bound's substeps when the guard redoes it)."""
         spec = self.scene.integrator
-        if self._implicit:
-            n = max(spec.implicit_substeps, 1) * refine
-            h = dt / n
-        else:
-            omega_sq = float(sum(e.omega_sq_bound(model, state) for _, e in self._substep_effects))
-            damping = float(max((e.damping_rate(model, state) for _, e in self._substep_effects), default=0.0))
-            plan = self._integrate.substep_plan(dt, omega_sq, damping, spec.safety, spec.max_substeps * refine)
-            n, h = max(int(plan.n), 1) * refine, float(plan.h) / refine
-            if plan.clamped:
-                # The bound asks for more than max_substeps: keep the stable step and let the film's
-                # dynamics lag this frame (n*h < dt of film time; the wire still reaches its target).
-                self.counters["substeps_clamped"] += 1
-                h = min(h, self._integrate.max_stable_step(omega_sq, damping, spec.safety))
-        self.substeps = n
-        f = self._forces
-        jac = next((e for _, e in self.effects if hasattr(e, "jacobian")), None) if self._implicit else None
-        b = model.boundary
-        b_start = state.x[b].copy()
-        for step in range(1, n + 1):
-            f[:] = 0.0
-            for name, effect in self._substep_effects:
-                ta = _time.perf_counter()
-                effect.apply(model, state, ctl, f, h)
-                timings[name] += _time.perf_counter() - ta
-            ta = _time.perf_counter()
-            if jac is None:
-                self._integrate.symplectic_euler(state.x, state.v, f, model.inv_mass, h)
-            else:
-                J = jac.jacobian(model, state)
-                self._integrate.implicit_euler(state.x, state.v, f, model.mass, model.inv_mass, model.ring_ptr,
-                                               model.ring_nbr, J.ring_rest, J.ring_k, J.kd, h)
-            if b.shape[0]:   # kinematic wire particles glide onto the wire, whatever the integrator does
-                state.x[b] = b_start + (step / n) * (self._boundary_target - b_start)
-            timings["integrate"] += _time.perf_counter() - ta
-            state.time += h
+        report = integrate.advance_frame(
+            self.model, self.state, ctl, [e for _, e in self.effects], dt, self._integrator, spec.safety,
+            spec.max_substeps, self._forces, implicit_substeps=spec.implicit_substeps, refine=refine,
+            kinematic_target=self._boundary_target, frame_forces=self._frame_forces, timings=timings)
+        self.last_report = report
+        self.substeps = report.substeps
+        if report.clamped:
+            self.counters["substeps_clamped"] += 1
 
     def _drive_boundary(self, dt: float) -> None:
         """Boundary particles are kinematic: velocity set so the substeps carry them onto the wire."""
@@ -348,8 +290,9 @@ class Simulation:
         m, s = self.model, self.state
         s.area = voronoi_areas(s.x, m.triangles, m.vt_ptr, m.vt_tri)
         update_thickness(s.water, s.area, s.thickness)
-        if self.tool.air_mass:      # inertia of water + entrained air for this frame's areas (weight unchanged)
-            air_loaded_inv_mass(m.mass, m.inv_mass, s.area, self.tool.air_wavenumber, out=m.inv_mass)
+        if self.tool.air_mass:      # inertia of water + entrained air for this frame's areas (weight unchanged);
+            # air taken on keeps the momentum (inertia.py): a growing inertia must not add kinetic energy
+            reload_air_inertia(m.mass, m.inv_mass, s.area, s.v, self.tool.air_wavenumber)
         s.normal = vertex_normals(s.x, m.triangles, m.vt_ptr, m.vt_tri)
         s.film_volume = film_volumes(s.x, m.triangles, m.film_of_vertex, m.n_films)
 
@@ -361,8 +304,9 @@ class Simulation:
         """Install a new Model/State; `old_to_new` (from compact, -1 dropped) goes to each effect's remap first."""
         self.model, self.state = model, state
         self._forces = np.zeros((model.n_particles, 3))
+        self._frame_forces = np.zeros((model.n_particles, 3))
         for _, effect in self.effects:
-            if old_to_new is not None and hasattr(effect, "remap"):
+            if old_to_new is not None:
                 effect.remap(old_to_new)
             effect.rebuild(model)
 
@@ -382,9 +326,7 @@ class Simulation:
         if overdue.shape[0] == 0:
             return
         for _, effect in self.effects:
-            finish = getattr(effect, "finish_films", None)
-            if callable(finish):
-                finish(m, s, overdue)
+            effect.finish_films(m, s, overdue)
         for k in overdue:
             s.alive[m.film_offsets[k]:m.film_offsets[k + 1]] = False
         self.counters["bursts_finished_by_timeout"] += int(overdue.shape[0])

@@ -12,6 +12,7 @@ import numbers
 import warnings
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -79,7 +80,7 @@ class ToolParams:
     refill_rate: float = ranged(0.0, 0.0, 1.0)            # solution level per second trickled back in (0 = none)
     max_bubbles: int = ranged(4, 0, 64)                   # oldest free bubble is dropped beyond this
     floor_z: float = ranged(0.0, -100.0, 100.0)           # a bubble touching this height is removed, m
-    air_mass: bool = False                                # add the entrained air to each particle's inertia (core/inertia.py)
+    air_mass: bool = False                                # entrained air in each particle's inertia (core/inertia.py)
     air_wavenumber: float = ranged(0.0, 0.0, 1e5)         # k of that air, 1/m; 0 = the mesh's shortest wave pi/dx_i
     # wand input limits (checked_control) and how the wire follows the wands
     workspace_radius: float = ranged(20.0, 1.0, 1e4)      # a wand farther than this from the origin is rejected, m
@@ -175,7 +176,7 @@ def checked_control(control: Control, params: ToolParams) -> Control:
     from the world origin, velocities at most tool.max_input_speed. Nothing is mutated; any input (None,
     strings, wrong lengths, NaN, inf, 1e300, arrays of any dtype or shape) raises only FilmError.
     """
-    values: dict[str, object] = {}
+    values: dict[str, Any] = {}
     for name, unit, limit in _VECTOR_FIELDS:
         try:
             raw = getattr(control, name)
@@ -197,7 +198,7 @@ def _frame_dt(dt: object) -> float:
     try:
         if isinstance(dt, (str, bytes, bool, np.bool_)):
             raise TypeError
-        value = float(dt)
+        value = float(dt)  # type: ignore[arg-type]  # any non-number raises and is reported below
     except Exception:  # noqa: BLE001
         raise FilmError(f"wire update dt must be a positive number of seconds, got {_show(dt)}") from None
     if not (math.isfinite(value) and value > 0.0):
@@ -912,7 +913,7 @@ class SolutionControl:
     refills: int = 0
 
     @classmethod
-    def for_tool(cls, params: ToolParams) -> "SolutionControl":
+    def for_tool(cls, params: ToolParams) -> SolutionControl:
         """A full solution with the tool's usage, minimum and refill settings."""
         return cls(1.0, float(params.solution_per_bubble), float(params.min_solution), params.refill_z,
                    float(params.refill_hold_s), params.refill_after_absent_s, float(params.refill_rate),

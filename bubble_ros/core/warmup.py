@@ -10,9 +10,9 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable, Iterable, Iterator
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.hard_cases import blow_and_close_loop, flick, tool_frame
@@ -24,6 +24,9 @@ from bubble_ros.core.tools import ToolKind
 WARM_PARTICLES = 150       # particles of the throwaway copy (fewer: cheaper frames; the same kernels load)
 MAX_PHASE_FRAMES = 250     # frames a phase may take before the warm-up gives it up (a scene that cannot pinch)
 DROPLET_FRAMES = 3         # frames of droplets alone (no film particle left) before the tool is reopened
+BLOW_SPEED = 0.3           # m/s along the normal in the FILM phase: slower than any flick or pinch
+BLOW_FRAMES = 3
+
 THIN_FACTOR = 1e-6         # water kept by the particles a burst phase thins (far below any burst threshold)
 
 
@@ -106,7 +109,7 @@ def _drive(sim: Simulation, scene: Scene, report: WarmUpReport) -> None:
     """The phases in order; a phase not reached in time is noted and the next one tried."""
     tool = scene.tool
     gestures = _Gestures(scene)
-    _run(sim, report, Phase.FILM, gestures.rest(), lambda: sim.attached_film() is not None, min_frames=2)
+    _run(sim, report, Phase.FILM, gestures.blow(), lambda: sim.attached_film() is not None, min_frames=2)
     _run(sim, report, Phase.PINCH_OFF, gestures.pinch(), lambda: sim.counters["bubbles"] > 0)
     _thin(sim)
     closed = gestures.hold_closed() if tool.kind is ToolKind.TWO_WAND else gestures.rest()
@@ -146,6 +149,18 @@ class _Gestures:
         f = self.frame
         while True:
             yield Control(left=f.left0.copy(), right=f.right0.copy())
+
+    def blow(self) -> Iterator[Control]:
+        """Both wands drift slowly along the film's normal (the air effects' kernels run on an attached film),
+        then rest."""
+        f, dt = self.frame, self.scene.frame_dt
+        v = BLOW_SPEED * f.normal
+        for k in range(1, BLOW_FRAMES + 1):
+            yield Control(left=f.left0 + k * dt * v, right=f.right0 + k * dt * v, left_velocity=v.copy(),
+                          right_velocity=v.copy())
+        d = BLOW_FRAMES * dt * v
+        while True:
+            yield Control(left=f.left0 + d, right=f.right0 + d)
 
     def pinch(self) -> Iterator[Control]:
         """Two wands: blow forward and close (hard_cases.blow_and_close_loop); ring: a flick along its normal."""

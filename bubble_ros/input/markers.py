@@ -7,8 +7,9 @@ removes that marker's body, DELETEALL removes every body so far (neither ever be
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from enum import Enum, IntEnum
-from typing import Iterable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 

@@ -9,8 +9,18 @@ import numpy as np
 
 from bubble_ros.core.timeline import StampVerdict, StampWindow, StampWindowParams
 from bubble_ros.input.errors import InputError
-from bubble_ros.input.filters import (BSplineFoawParams, FilterMethod, ForearmCheck, GateParams, GateVerdict,
-                                      HoltParams, InnovationGate, OneEuroParams, PointFilter, make_filter)
+from bubble_ros.input.filters import (
+    BSplineFoawParams,
+    FilterMethod,
+    ForearmCheck,
+    GateParams,
+    GateVerdict,
+    HoltParams,
+    InnovationGate,
+    OneEuroParams,
+    PointFilter,
+    make_filter,
+)
 from bubble_ros.input.skeleton import SkeletonFrame, TrackingState
 
 __all__ = ["FilterMethod", "RotationInput", "StabilizerConfig", "WandEstimate", "WandStabilizer", "WandState",
@@ -149,8 +159,10 @@ class StabilizerConfig:
 
     def filter_params(self) -> BSplineFoawParams | OneEuroParams | HoltParams | None:
         """Parameters of the selected method."""
-        return {FilterMethod.BSPLINE_FOAW: self.bspline, FilterMethod.ONE_EURO: self.one_euro,
-                FilterMethod.HOLT: self.holt, FilterMethod.NONE: None}[self.method]
+        by_method: dict[FilterMethod, BSplineFoawParams | OneEuroParams | HoltParams | None] = {
+            FilterMethod.BSPLINE_FOAW: self.bspline, FilterMethod.ONE_EURO: self.one_euro,
+            FilterMethod.HOLT: self.holt, FilterMethod.NONE: None}
+        return by_method[self.method]
 
 
 @dataclass(frozen=True, eq=False)

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable, Iterator
 
 import numpy as np
 
@@ -75,19 +75,18 @@ class _Track:
     def end_point(self) -> np.ndarray:
         return self.segments[-1][2](self.segments[-1][1]) if self.segments else np.zeros(3)
 
-    def hold(self, duration: float) -> "_Track":
+    def hold(self, duration: float) -> _Track:
         p, t0 = self.end_point().copy(), self.end_s
-        self.segments.append((t0, t0 + duration, lambda t, p=p: p))
+        self.segments.append((t0, t0 + duration, lambda t: p))
         return self
 
-    def min_jerk(self, target: tuple[float, float, float], duration: float) -> "_Track":
+    def min_jerk(self, target: tuple[float, float, float], duration: float) -> _Track:
         a, b, t0 = self.end_point().copy(), np.asarray(target, float), self.end_s
-        self.segments.append((t0, t0 + duration,
-                              lambda t, a=a, b=b, t0=t0: a + (b - a) * _min_jerk((t - t0) / duration)))
+        self.segments.append((t0, t0 + duration, lambda t: a + (b - a) * _min_jerk((t - t0) / duration)))
         return self
 
     def sweep_and_close(self, target: tuple[float, float, float], inward: float, duration: float,
-                        closing: float) -> "_Track":
+                        closing: float) -> _Track:
         """Min-jerk sweep to target over duration; x also moves by `inward` (min-jerk) during the last `closing` s."""
         a, b, t0 = self.end_point().copy(), np.asarray(target, float), self.end_s
         start = duration - closing
@@ -99,18 +98,21 @@ class _Track:
         self.segments.append((t0, t0 + duration, f))
         return self
 
-    def polyline(self, points: list[tuple[float, float, float]], speed: float, sudden: bool = True) -> "_Track":
+    def polyline(self, points: list[tuple[float, float, float]], speed: float, sudden: bool = True) -> _Track:
         """Constant-speed straight strokes through points; each corner is a sudden redirection."""
         for q in points:
             a, b, t0 = self.end_point().copy(), np.asarray(q, float), self.end_s
             duration = max(float(np.linalg.norm(b - a)) / speed, 1e-3)
-            self.segments.append((t0, t0 + duration,
-                                  lambda t, a=a, b=b, t0=t0, d=duration: a + (b - a) * ((t - t0) / d)))
+
+            def straight(t: float, a: np.ndarray = a, b: np.ndarray = b, t0: float = t0,
+                         d: float = duration) -> np.ndarray:
+                return a + (b - a) * ((t - t0) / d)
+            self.segments.append((t0, t0 + duration, straight))
             if sudden:
                 self.events_s.append(t0 + duration)
         return self
 
-    def stroke(self, points: list[tuple[float, float, float]], duration: float) -> "_Track":
+    def stroke(self, points: list[tuple[float, float, float]], duration: float) -> _Track:
         """Straight legs through points, min-jerk in arc length (still at both ends): gentle redirections."""
         t0 = self.end_s
         pts = np.vstack([self.end_point()] + [np.asarray(q, float) for q in points])
@@ -122,7 +124,7 @@ class _Track:
         self.segments.append((t0, t0 + duration, f))
         return self
 
-    def close_over(self, inward: float, closing: float) -> "_Track":
+    def close_over(self, inward: float, closing: float) -> _Track:
         """Over the last `closing` s of the track so far, x also moves by `inward` (min-jerk): the hands meet."""
         tc = self.end_s - closing
 
@@ -136,7 +138,7 @@ class _Track:
         return self
 
     def circle(self, centre: tuple[float, float, float], turns: float, duration: float, sign: float,
-               plane: str = "xy", drift: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> "_Track":
+               plane: str = "xy", drift: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> _Track:
         """Circle about centre in `plane` (frontal xy, sagittal yz holding the forward axis, horizontal xz),
         starting at the current point; angle and centre drift (added to the centre, min-jerk) over duration."""
         start, t0, c = self.end_point().copy(), self.end_s, np.asarray(centre, float)

@@ -16,11 +16,12 @@ import sys
 import threading
 import time
 from collections import Counter
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import IO, Any, cast
 
 import yaml
 from mcap.exceptions import McapError
@@ -222,14 +223,14 @@ class BagWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         partial.mkdir()
         try:
-            self._open_file(partial / self._file_name(0))
+            live = self._open_file(partial / self._file_name(0))
             self._write_metadata(partial)
             os.rename(partial, self.path)
         except OSError as err:
             shutil.rmtree(partial, ignore_errors=True)
             raise BagError(f"cannot create bag {self.path}: {err}") from err
         self.files[0].path = self.path / self.files[0].path.name
-        self._live.path = self.files[0].path
+        live.path = self.files[0].path
         self._last_flush = time.monotonic()
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, daemon=True) if background_flush else None
@@ -273,8 +274,9 @@ class BagWriter:
         if isinstance(message, (bytes, bytearray, memoryview)):
             data = bytes(message)
         else:
-            if getattr(message, "__msgtype__", entry.msgtype) != entry.msgtype:
-                raise BagError(f"topic {topic} carries {entry.msgtype}, got a {message.__msgtype__}")
+            carried = getattr(message, "__msgtype__", entry.msgtype)
+            if carried != entry.msgtype:
+                raise BagError(f"topic {topic} carries {entry.msgtype}, got a {carried}")
             try:
                 data = bytes(self.typestore.serialize_cdr(message, entry.msgtype))
             except Exception as err:
@@ -284,7 +286,7 @@ class BagWriter:
             self._check_open()
             try:
                 log_time = self._prepare_file(stamp)
-                self._mcap.add_message(entry.channel_id, log_time=log_time, data=data, publish_time=stamp)
+                self._writer().add_message(entry.channel_id, log_time=log_time, data=data, publish_time=stamp)
             except OSError as err:
                 self._write_failed(err)
                 raise BagError(f"bag {self.path}: cannot write {topic}: {err}") from err
@@ -343,9 +345,17 @@ class BagWriter:
     def _file_name(self, index: int) -> str:
         return f"{self.path.name}_{index}.mcap"
 
-    def _open_file(self, path: Path) -> None:
+    def _writer(self) -> Writer:
+        """The MCAP writer of the open file (_prepare_file opens one after a file was given up)."""
+        if self._mcap is None:
+            raise BagError(f"bag {self.path}: no open file")
+        return self._mcap
+
+    def _open_file(self, path: Path) -> LiveMcap:
+        """Start the MCAP file `path` with every declared topic; returns its sink."""
         live = LiveMcap(path, fsync=self.fsync)
-        writer = Writer(live, compression=self._codec, chunk_size=1 << 20)
+        # LiveMcap is the duck-typed file (write, tell, flush) the Writer needs, not an IO subclass.
+        writer = Writer(cast(IO[Any], live), compression=self._codec, chunk_size=1 << 20)
         writer.start(profile="ros2", library="bubble_ros")
         live.create()
         self._live, self._mcap = live, writer
@@ -353,16 +363,17 @@ class BagWriter:
         self.files.append(_File(path))
         for topic in self._topics:
             self._register(topic)
+        return live
 
     def _register(self, topic: str) -> None:
         entry = self._topics[topic]
         if entry.msgtype not in self._schemas:
             msgdef, _ = self.typestore.generate_msgdef(entry.msgtype, ros_version=2)
-            self._schemas[entry.msgtype] = self._mcap.register_schema(entry.msgtype, "ros2msg", msgdef.encode())
+            self._schemas[entry.msgtype] = self._writer().register_schema(entry.msgtype, "ros2msg", msgdef.encode())
         offered = qos_profiles_yaml(entry.offered_qos)
         metadata = {"offered_qos_profiles": yaml.safe_dump(offered, sort_keys=False) if offered else "",
                     "topic_type_hash": self._hash(entry.msgtype)}
-        entry.channel_id = self._mcap.register_channel(topic, "cdr", self._schemas[entry.msgtype], metadata)
+        entry.channel_id = self._writer().register_channel(topic, "cdr", self._schemas[entry.msgtype], metadata)
 
     def _hash(self, msgtype: str) -> str:
         if msgtype not in self._hashes:
@@ -396,6 +407,7 @@ class BagWriter:
         if self._mcap is None:
             return
         self._mcap.finish()
+        assert self._live is not None  # opened together with _mcap
         self._live.finish()
         self._pending.clear()
         self._since_flush_bytes = 0
@@ -646,8 +658,10 @@ class BagReader:
             raise BagError(f"{self.path / METADATA_FILE}: offered_qos_profiles do not parse: {err}") from err
         return found
 
-    def deserialize(self, message: BagMessage) -> object:
-        """rosbags message object of a stored message; BagError if its type is unknown or bytes are bad."""
+    def deserialize(self, message: BagMessage) -> Any:
+        """rosbags message object of a stored message; BagError if its type is unknown or bytes are bad.
+
+        Typed Any: the message class follows from `message.msgtype` at run time (a rosbags dataclass)."""
         if message.msgtype not in self.typestore.types:
             raise BagError(f"type {message.msgtype} on {message.topic} is not in the typestore")
         try:
@@ -656,7 +670,7 @@ class BagReader:
             raise BagError(f"{message.topic} at {message.stamp_ns} ns does not decode as {message.msgtype}: "
                            f"{err}") from err
 
-    def decoded(self) -> Iterator[tuple[str, str, int, object]]:
+    def decoded(self) -> Iterator[tuple[str, str, int, Any]]:
         """(topic, msgtype, stamp_ns, message object); undecodable messages are counted and skipped."""
         for message in self:
             try:

@@ -7,16 +7,20 @@ from __future__ import annotations
 
 import array
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Mapping
+from typing import SupportsIndex
 
 import numpy as np
+from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, Wand, WandPair
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 
 from bubble_ros.core.model import Control
-from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, Wand, WandPair
+
+# A numeric array field as a message holds it: array.array (rclpy), ndarray (rosbags), bytes for uint8[] (rclpy).
+ArrayField = array.array | np.ndarray | bytes | bytearray | memoryview
 
 NS_PER_S = 1_000_000_000
 
@@ -52,18 +56,18 @@ def uint8_field(values: np.ndarray) -> bytes:
     return np.ascontiguousarray(values, dtype=np.uint8).tobytes()
 
 
-def read_float32(field: object, columns: int = 1) -> np.ndarray:
+def read_float32(field: ArrayField, columns: int = 1) -> np.ndarray:
     """Zero-copy view of a float32[] field, reshaped to (-1, columns) when columns > 1."""
     data = np.frombuffer(field, dtype=np.float32)
     return data.reshape(-1, columns) if columns > 1 else data
 
 
-def read_uint32(field: object, columns: int = 1) -> np.ndarray:
+def read_uint32(field: ArrayField, columns: int = 1) -> np.ndarray:
     data = np.frombuffer(field, dtype=np.uint32)
     return data.reshape(-1, columns) if columns > 1 else data
 
 
-def read_uint8(field: object) -> np.ndarray:
+def read_uint8(field: ArrayField | Iterable[SupportsIndex]) -> np.ndarray:
     return np.frombuffer(bytes(field), dtype=np.uint8) if not isinstance(field, (bytes, bytearray)) \
         else np.frombuffer(field, dtype=np.uint8)
 
@@ -276,7 +280,7 @@ _NO_DROPLETS = np.zeros((0, 3), np.float32)
 _NONE = (_NO_DROPLETS, _NO_DROPLETS, np.zeros(0, np.float32))
 
 
-def _rows(field: object, columns: int, what: str) -> np.ndarray:
+def _rows(field: ArrayField, columns: int, what: str) -> np.ndarray:
     """A float32[] field as (-1, columns); ValueError when its length is not a multiple of columns."""
     data = read_float32(field)
     if data.size % columns:

@@ -1,16 +1,23 @@
-"""bag_player node: publishes a bag's topics at recorded timing, scaled, or as fast as subscribers take them."""
+"""bag_player node: publishes a bag's topics at recorded timing, scaled, or as fast as subscribers take them.
+
+Each topic is offered with the QoS its publishers offered when it was recorded (metadata.yaml v9), so a
+latched topic stays latched and a best-effort one best effort; old bags get bubble_ros' own profile.
+"""
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from enum import Enum
 
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosbags.interfaces import Qos
 
 from bubble_ros.io.bags import BagReader
 from bubble_ros.io.errors import BagError
-from bubble_ros.nodes.bag_recorder import TOPIC_QOS, _import_type
 from bubble_ros.nodes import qos
+from bubble_ros.nodes.bag_recorder import TOPIC_QOS, _import_type
 from bubble_ros.nodes.params import Param, ParameterError, declare
 from bubble_ros.nodes.runner import run_node
 
@@ -20,6 +27,28 @@ class Pacing(Enum):
 
     RECORDED = "recorded"   # recorded timing times `rate`
     FAST = "fast"           # as fast as the matched subscribers acknowledge (reliable topics)
+
+
+class OfferSource(Enum):
+    """Where a played topic's QoS comes from."""
+
+    RECORDED = "recorded"   # the offer metadata.yaml (v9) records for it
+    NONE_RECORDED = "none_recorded"  # an old (v8) bag or a bare .mcap: bubble_ros' own profile for the topic
+    MIXED = "mixed"         # publishers that offered different reliability/durability: bubble_ros' own profile
+    UNUSABLE = "unusable"   # a recorded policy no publisher can offer (UNKNOWN): bubble_ros' own profile
+
+
+def offer_for_topic(recorded: Sequence[Qos], fallback: QoSProfile) -> tuple[QoSProfile, OfferSource]:
+    """The profile to publish a topic with, as rosbag2's player chooses it: the recorded offer when its
+    publishers agreed on reliability and durability (the policies that decide matching), else `fallback`."""
+    if not recorded:
+        return fallback, OfferSource.NONE_RECORDED
+    if len({(o.reliability, o.durability) for o in recorded}) > 1:
+        return fallback, OfferSource.MIXED
+    try:
+        return qos.profile_from_bag(recorded[0]), OfferSource.RECORDED
+    except ValueError:
+        return fallback, OfferSource.UNUSABLE
 
 
 PARAMS = (
@@ -49,11 +78,18 @@ class BagPlayerNode(Node):
             if reader.truncated and not self.messages:
                 raise BagError(f"{reader.truncation()}, none on the topics asked for")
             types = {m.topic: m.msgtype for m in self.messages}
-            self.publishers_by_topic = {
-                topic: self.create_publisher(_import_type(msgtype), topic, TOPIC_QOS.get(topic, qos.MESH_QOS))
-                for topic, msgtype in types.items()}
+            recorded = self._recorded_offers(reader)
+            self.offer_sources: dict[str, OfferSource] = {}
+            self.publishers_by_topic = {}
+            for topic, msgtype in types.items():
+                profile, self.offer_sources[topic] = offer_for_topic(recorded.get(topic, []),
+                                                                     TOPIC_QOS.get(topic, qos.MESH_QOS))
+                self.publishers_by_topic[topic] = self.create_publisher(_import_type(msgtype), topic, profile)
         except (BagError, ImportError, AttributeError) as exc:
             raise ParameterError(f"parameter 'bag' = {path!r}: {exc}") from exc
+        fallback = sorted(t for t, source in self.offer_sources.items() if source is not OfferSource.RECORDED)
+        if fallback:
+            self.get_logger().info(f"no usable recorded QoS for {', '.join(fallback)}: offering bubble_ros' own")
         self.skipped = dict(reader.counters)
         if reader.truncated:  # play what could be read, and say the rest is lost
             self.get_logger().warning(f"bag {path} is {reader.truncation()}")
@@ -64,6 +100,14 @@ class BagPlayerNode(Node):
         self._waited_since = time.monotonic()
         self.create_timer(0.002, self.on_tick)
         self.get_logger().info(f"playing {len(self.messages)} messages from {path} ({self.pacing.value})")
+
+    def _recorded_offers(self, reader: BagReader) -> dict[str, list[Qos]]:
+        """The offers metadata.yaml records per topic; {} (with a warning) when they do not parse."""
+        try:
+            return reader.offered_qos()
+        except BagError as exc:
+            self.get_logger().warning(f"{exc}: offering bubble_ros' own QoS on every topic")
+            return {}
 
     def _subscribers_ready(self) -> bool:
         if time.monotonic() - self._waited_since >= self.config["wait_for_subscribers_s"]:

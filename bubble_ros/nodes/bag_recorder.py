@@ -10,8 +10,10 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 
 from bubble_ros.io.bags import BagWriter, Split
 from bubble_ros.io.errors import BagError
@@ -20,7 +22,6 @@ from bubble_ros.nodes.health import Health
 from bubble_ros.nodes.params import Param, ParameterError, declare
 from bubble_ros.nodes.runner import run_node
 from bubble_ros.nodes.throttle import ThrottledLog
-from diagnostic_msgs.msg import DiagnosticArray
 
 DEFAULT_TOPICS = [qos.SKELETON, qos.SKELETON_TRUTH, qos.WANDS, qos.FILM_MESH, qos.FILM_TOPOLOGY, qos.DROPLETS,
                   qos.DIAGNOSTICS, qos.SCENE]
@@ -70,7 +71,7 @@ class BagRecorderNode(Node):
         except BagError as exc:
             raise ParameterError(f"parameter 'output' = {str(output)!r}: {exc}") from exc
         self.skipped_types: set[str] = set()
-        self._subscribed: dict[str, object] = {}
+        self._subscribed: dict[str, Subscription] = {}
         self.rejected = 0  # messages the writer refused (write errors)
         self._error_log = ThrottledLog(self.get_logger())
         self._last_data_s = time.monotonic()  # last message written on a topic other than /diagnostics
@@ -99,9 +100,11 @@ class BagRecorderNode(Node):
                     self.get_logger().warning(f"not recording {topic}: {exc}")
                     self.skipped_types.add(ros_type)
                 continue
-            self._subscribed[topic] = self.create_subscription(
-                msg_class, topic, lambda raw, t=topic: self.on_message(t, raw),
-                qos.request_for_offers(offers, TOPIC_QOS.get(topic, qos.SKELETON_QOS).depth), raw=True)
+
+            def record(raw: bytes, topic: str = topic) -> None:
+                self.on_message(topic, raw)
+            request = qos.request_for_offers(offers, TOPIC_QOS.get(topic, qos.SKELETON_QOS).depth)
+            self._subscribed[topic] = self.create_subscription(msg_class, topic, record, request, raw=True)
 
     def on_message(self, topic: str, raw: bytes) -> None:
         try:

@@ -6,9 +6,9 @@ publishes one DiagnosticStatus whose level is the worst problem and whose messag
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray
 
@@ -47,7 +47,8 @@ class Health:
         worst = sorted(self.problems, key=lambda p: -p[0])
         return "; ".join(text for _, text in worst)
 
-    def report(self, stamp_ns: int, values: Mapping[str, float | int | str], ok_text: str = "running") -> DiagnosticArray:
+    def report(self, stamp_ns: int, values: Mapping[str, float | int | str],
+               ok_text: str = "running") -> DiagnosticArray:
         """The DiagnosticArray of this period (level, message and the figures), then forget the problems."""
         msg = conv.diagnostics_msg(stamp_ns, self.name, values, level=int(self.level), message=self.message(ok_text))
         self.problems.clear()

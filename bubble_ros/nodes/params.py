@@ -11,9 +11,10 @@ from __future__ import annotations
 import array
 import dataclasses
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -207,9 +208,12 @@ def declare_config(node: Node, config_type: type, error_types: tuple[type[Except
     from bubble_ros.config import ConfigError, build_config, nest
 
     if docs is None:
-        from bubble_ros.input.param_docs import FIELD_DOCS as docs
+        from bubble_ros.input.param_docs import FIELD_DOCS
+
+        docs = FIELD_DOCS
     values = declare(node, config_params(config_type(), docs, prefix))
+    caught: tuple[type[Exception], ...] = (ConfigError, *error_types)
     try:
         return build_config(config_type, nest({name[len(prefix):]: v for name, v in values.items()}))
-    except (ConfigError, *error_types) as exc:
+    except caught as exc:
         raise ParameterError(f"{prefix}{exc}") from exc

@@ -2,7 +2,7 @@
 from collections.abc import Sequence
 
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 SKELETON = "/bubble/skeleton"
@@ -13,6 +13,7 @@ FILM_TOPOLOGY = "/bubble/film/topology"
 DROPLETS = "/bubble/droplets"
 DIAGNOSTICS = "/diagnostics"
 SCENE = "/bubble/scene"
+TF_STATIC = "/tf_static"
 
 # Tracking subscribers: sensor-data QoS (best effort, volatile): a lost sample is replaced 33 ms later. Keep 100
 # (3 s) so a burst (a stalled publisher catching up, several bodies per camera frame) is not cut to 5.
@@ -38,6 +39,11 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
+# /tf_static as tf2_ros offers and reads it (StaticBroadcasterQoS, StaticListenerQoS): reliable, transient local.
+TF_STATIC_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TF_STATIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _bag_time(duration: Duration) -> QosTime:
@@ -52,6 +58,25 @@ def bag_qos(profile: QoSProfile) -> Qos:
                QosDurability(int(profile.durability)), _bag_time(profile.deadline), _bag_time(profile.lifespan),
                QosLiveliness(int(profile.liveliness)), _bag_time(profile.liveliness_lease_duration),
                bool(profile.avoid_ros_namespace_conventions))
+
+
+def _rcl_time(time: QosTime) -> Duration:
+    return Duration(nanoseconds=int(time.sec) * 1_000_000_000 + int(time.nsec))
+
+
+def profile_from_bag(offer: Qos) -> QoSProfile:
+    """A recorded offer (metadata.yaml, rosbags' Qos) as an rclpy profile: the inverse of bag_qos.
+    ValueError for a policy no publisher can offer (UNKNOWN)."""
+    policies = (offer.history, offer.reliability, offer.durability, offer.liveliness)
+    unknown = [type(p).__name__ for p in policies if p.name == "UNKNOWN"]
+    if unknown:
+        raise ValueError(f"recorded offer has UNKNOWN {', '.join(unknown)}")
+    return QoSProfile(history=HistoryPolicy(offer.history.value), depth=int(offer.depth),
+                      reliability=ReliabilityPolicy(offer.reliability.value),
+                      durability=DurabilityPolicy(offer.durability.value), deadline=_rcl_time(offer.deadline),
+                      lifespan=_rcl_time(offer.lifespan), liveliness=LivelinessPolicy(offer.liveliness.value),
+                      liveliness_lease_duration=_rcl_time(offer.liveliness_lease_duration),
+                      avoid_ros_namespace_conventions=bool(offer.avoid_ros_namespace_conventions))
 
 
 def request_for_offers(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:

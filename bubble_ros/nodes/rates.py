@@ -41,7 +41,8 @@ class RateLimiter(Generic[T]):
     def __init__(self, max_rate_hz: float) -> None:
         if not max_rate_hz > 0.0 or max_rate_hz == float("inf"):
             raise RateError(f"max_rate_hz must be a positive finite rate, got {max_rate_hz}")
-        self.period_ns = int(round(NS_PER_S / max_rate_hz))
+        # rounded as rclpy rounds a timer period (int(seconds * 1e9)), so the node's rate timer finds it due
+        self.period_ns = int((1.0 / max_rate_hz) * NS_PER_S)
         self.min_stamp_ns = int(self.period_ns * MIN_STAMP_FRACTION)
         self.coalesced = 0
         self.published = 0

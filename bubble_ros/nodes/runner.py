@@ -5,8 +5,8 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from functools import partial
-from typing import Callable
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
@@ -15,7 +15,6 @@ from rclpy.node import Node
 from bubble_ros.nodes import standby
 from bubble_ros.nodes.params import ParameterError
 from bubble_ros.paths import data_path
-
 
 LOCALHOST_PROFILE = data_path("config", "fastdds_localhost.xml")
 

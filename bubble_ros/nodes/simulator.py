@@ -11,9 +11,12 @@ import dataclasses
 import time
 
 import numpy as np
+from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, WandPair
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from std_msgs.msg import String
 
-from bubble_ros.core.driver import SimulationDriver
+from bubble_ros.core.driver import FrameResult, SimulationDriver
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import FilmState
 from bubble_ros.core.scene import load_scene
@@ -26,9 +29,6 @@ from bubble_ros.nodes.params import Param, ParameterError, declare
 from bubble_ros.nodes.rates import NS_PER_S, SequenceGaps
 from bubble_ros.nodes.runner import run_node
 from bubble_ros.nodes.throttle import ThrottledLog
-from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, WandPair
-from diagnostic_msgs.msg import DiagnosticArray
-from std_msgs.msg import String
 
 PARAMS = (
     Param("scene", "default", "Scene name (config/scenes/<name>.yaml) or path to a scene YAML."),
@@ -111,7 +111,7 @@ class SimulatorNode(Node):
         self.gaps = SequenceGaps()
         self.health = Health("bubble_ros/simulator")
         self._events = CounterDelta()
-        self._last_result = None
+        self._last_result: FrameResult | None = None
         self._last_callback_s = 0.0
         self._frame_cost_s: float | None = None  # running mean of wall seconds per stepped frame
         now_ns = self.get_clock().now().nanoseconds
@@ -125,7 +125,8 @@ class SimulatorNode(Node):
         self.create_timer(self.config["diagnostics_period_s"], self.on_diagnostics)
         if self.config["topology_period_s"] > 0.0:
             self.create_timer(self.config["topology_period_s"], self.on_topology_tick)
-        self.create_subscription(WandPair, qos.WANDS, self.on_wands,
+        # rclpy also calls (msg, info) callbacks; its annotation names the one-argument form only.
+        self.create_subscription(WandPair, qos.WANDS, self.on_wands,  # type: ignore[arg-type]
                                  qos.WANDS_QOS if self.config["lossless"] else qos.WANDS_NEWEST_QOS)
         particles = self.driver.simulation.snapshot().positions.shape[0]
         self.get_logger().info(f"scene '{self.scene_name}' ready: {particles} particles")
@@ -163,7 +164,7 @@ class SimulatorNode(Node):
             self._last_rejection = "failures"
             self._failure_log.error(f"frame rejected: {exc}")
             return
-        self._last_rejection = next((k for k, n in zip(_DRIVER_REJECTIONS, rejections_before)
+        self._last_rejection = next((k for k, n in zip(_DRIVER_REJECTIONS, rejections_before, strict=True)
                                      if getattr(counters, k, 0) > n), None)
         if result is None:
             return

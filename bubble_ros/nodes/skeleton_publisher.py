@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 from enum import Enum
-from typing import Iterator
 
+from bubble_ros_msgs.msg import Skeleton
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 
 from bubble_ros.input.errors import InputError
 from bubble_ros.input.skeleton import SkeletonFrame
@@ -14,7 +16,6 @@ from bubble_ros.io import messages as conv
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.params import Param, ParameterError, declare
 from bubble_ros.nodes.runner import run_node
-from bubble_ros_msgs.msg import Skeleton
 
 
 class SourceKind(Enum):
@@ -62,7 +63,7 @@ class SkeletonPublisherNode(Node):
         self.config = declare(self, PARAMS)
         self.kind = SourceKind(self.config["source"])
         self.pub = self.create_publisher(Skeleton, qos.SKELETON, qos.SKELETON_PUB_QOS)
-        self.truth_pub = None
+        self.truth_pub: Publisher | None = None  # the synthetic source's ground truth
         self.published = 0
         self._done = False
         self._queue: Iterator = iter(())
@@ -140,6 +141,7 @@ class SkeletonPublisherNode(Node):
         self._last_stamp_ns = truth.stamp_ns
         for frame in sample.noisy:
             self._publish(self._restamp(frame))
+        assert self.truth_pub is not None  # _start creates it for the synthetic source
         self.truth_pub.publish(conv.skeleton_to_msg(truth, self.config["frame_id"]))
 
     def _start_script(self) -> None:
@@ -180,7 +182,7 @@ class SkeletonPublisherNode(Node):
         if torn:
             self.get_logger().warning(f"bag {path} is {reader.truncation()}; replaying what was recovered")
         self._bag_index = 0
-        self._bag_clock_start = None
+        self._bag_clock_start: int | None = None
         self.create_timer(0.002, self._on_bag_tick)
         self.get_logger().info(f"replaying {len(self._bag)} skeletons from {path}")
 

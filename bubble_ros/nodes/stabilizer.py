@@ -1,20 +1,22 @@
 """stabilizer node: skeletons of the visitors in, the driving visitor's two wand poses out."""
 from __future__ import annotations
 
+from bubble_ros_msgs.msg import Skeleton, WandPair
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
-from bubble_ros.input.bodies import BodySelector, BodySelectorConfig
+from bubble_ros.input.bodies import BodySelectorConfig
 from bubble_ros.input.errors import InputError
-from bubble_ros.input.stabilizer import StabilizerConfig, WandStabilizer
+from bubble_ros.input.pipeline import HandInput, HoldConfig
+from bubble_ros.input.stabilizer import StabilizerConfig, WandEstimate
 from bubble_ros.io import messages as conv
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.health import CounterDelta, Health, describe_counts
 from bubble_ros.nodes.params import Param, declare, declare_config
 from bubble_ros.nodes.rates import NS_PER_S, RateLimiter
 from bubble_ros.nodes.runner import run_node
+from bubble_ros.nodes.tf_static import CameraTfBroadcaster
 from bubble_ros.nodes.throttle import ThrottledLog
-from bubble_ros_msgs.msg import Skeleton, WandPair
-from diagnostic_msgs.msg import DiagnosticArray
 
 PARAMS = (
     Param("frame_id", "world", "Frame of the published wands.", runtime=True),
@@ -36,15 +38,17 @@ _RESYNC = "stamp_resync"  # accepted, but a technician should know the camera cl
 
 
 class StabilizerNode(Node):
-    """Selects the driving body, stabilises its wrists into wands (paper sec. 4) and publishes them."""
+    """Selects the driving body, stabilises its wrists into wands (paper sec. 4) and publishes them: a thin
+    wrapper over input.pipeline.HandInput (its subscription calls `offer`, its hold timer `tick`)."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__("stabilizer", **node_kwargs)
         self.config = declare(self, PARAMS)
         config = declare_config(self, StabilizerConfig, (InputError,))
-        self.stabilizer = WandStabilizer(config)
-        _warm_up(config)
-        self.selector = BodySelector(declare_config(self, BodySelectorConfig, (InputError,), prefix="bodies."))
+        bodies = declare_config(self, BodySelectorConfig, (InputError,), prefix="bodies.")
+        self.hands = HandInput(config, bodies, self._hold_config())
+        self.hands.warm_up()
+        self.camera_tf = CameraTfBroadcaster(self, config, self.config["frame_id"])  # world→camera, latched
         self.malformed = 0
         self._rejected_log = ThrottledLog(self.get_logger())  # cheap under a flood of bad input
         self.published = 0
@@ -54,12 +58,11 @@ class StabilizerNode(Node):
         self._rejections = CounterDelta()
         self._started_clock_ns = self.get_clock().now().nanoseconds
         self._last_visitor_clock_ns: int | None = None  # node clock of the last estimate with a tracked wand
-        self._last_input_ns: int | None = None      # stamp of the newest skeleton
-        self._last_input_clock_ns: int | None = None  # node clock when it arrived
+        self._last_input_clock_ns: int | None = None  # node clock when the newest skeleton arrived
         self.pub = self.create_publisher(WandPair, qos.WANDS, qos.WANDS_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, qos.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
         self.create_subscription(Skeleton, qos.SKELETON, self.on_skeleton, qos.SKELETON_QOS)
-        self.create_timer(1.0 / self.config["hold_rate_hz"], self.on_hold_tick)
+        self.create_timer(self.hands.hold.period_s, self.on_hold_tick)
         self.create_timer(self.config["diagnostics_period_s"], self.on_diagnostics)
         # Publishes a pending (rate-limited) estimate one period after the last publish; idle otherwise.
         self._rate_timer = self.create_timer(1.0 / self.config["max_rate_hz"], self.on_rate_tick)
@@ -72,34 +75,26 @@ class StabilizerNode(Node):
             self.malformed += 1
             self._rejected_log.warning(f"skeleton rejected: {exc}")
             return
-        self._last_input_clock_ns = self.get_clock().now().nanoseconds
+        now_ns = self.get_clock().now().nanoseconds
+        self._last_input_clock_ns = now_ns
         self.skeletons += 1
-        if not self.selector.offer(frame):
-            return
-        self._last_input_ns = frame.stamp_ns
-        estimate = self.stabilizer.update(frame, now_ns=self.get_clock().now().nanoseconds)
+        self.camera_tf.check(msg.header.frame_id)  # another frame than /tf_static places: said once
+        estimate = self.hands.offer(frame, now_ns)
         if estimate is not None:
             self._publish(estimate)
 
     def on_hold_tick(self) -> None:
-        """Nobody tracked for a while: hold the wands, stamped on from the last input."""
-        if self._last_input_clock_ns is None or self._last_input_ns is None:
-            return
-        now_ns = self.get_clock().now().nanoseconds
-        silent_ns = now_ns - self._last_input_clock_ns
-        last_ns = self.stabilizer.last_stamp_ns
-        if silent_ns < self.config["hold_after_s"] * 1e9 or last_ns is None:
-            return
-        # One hold period per tick past the last accepted stamp (so a rejected future stamp is never the
-        # base, and a resync is followed), never ahead of the node clock.
-        stamp_ns = min(last_ns + int(1e9 / self.config["hold_rate_hz"]), now_ns)
-        if stamp_ns <= last_ns:
-            return
-        estimate = self.stabilizer.hold(stamp_ns, now_ns=now_ns)
+        """Nobody tracked for a while: hold the wands (HandInput.tick; hold_after_s may change at run time)."""
+        if self.hands.hold.hold_after_s != self.config["hold_after_s"]:
+            self.hands.hold = self._hold_config()
+        estimate = self.hands.tick(self.get_clock().now().nanoseconds)
         if estimate is not None:
             self._publish(estimate)
 
-    def _publish(self, estimate) -> None:
+    def _hold_config(self) -> HoldConfig:
+        return HoldConfig(self.config["hold_after_s"], self.config["hold_rate_hz"])
+
+    def _publish(self, estimate: WandEstimate) -> None:
         """Offer an estimate to the rate limiter: sent now, or kept pending for on_rate_tick (newest wins)."""
         now_ns = self.get_clock().now().nanoseconds
         if estimate.left.tracked or estimate.right.tracked:
@@ -117,7 +112,7 @@ class StabilizerNode(Node):
         elif not self.limiter.pending:
             self._rate_timer.cancel()
 
-    def _send(self, estimate) -> None:
+    def _send(self, estimate: WandEstimate) -> None:
         self.pub.publish(conv.wands_to_msg(estimate, self.config["frame_id"]))
         self.published += 1
         self._rate_timer.reset()  # the next pending one goes exactly one period after this
@@ -125,10 +120,11 @@ class StabilizerNode(Node):
     def on_diagnostics(self) -> None:
         """Counters and the health of the last period (no input: ERROR; no visitor, rejections: WARN)."""
         now_ns = self.get_clock().now().nanoseconds
-        values: dict[str, float | int | str] = {f"rejected_{k}": v for k, v in self.stabilizer.counters.items()}
+        stabilizer, driver = self.hands.stabilizer, self.hands.selector.active_body
+        values: dict[str, float | int | str] = {f"rejected_{k}": v for k, v in stabilizer.counters.items()}
         values.update(malformed=self.malformed, published=self.published,
-                      driving_body=self.selector.active_body if self.selector.active_body is not None else -1,
-                      method=self.stabilizer.config.method.value, skeletons=self.skeletons,
+                      driving_body=driver if driver is not None else -1,
+                      method=stabilizer.config.method.value, skeletons=self.skeletons,
                       coalesced=self.limiter.coalesced, max_rate_hz=float(self.config["max_rate_hz"]),
                       wand_subscribers=self.pub.get_subscription_count())  # matched: who gets the wands
         self._assess(now_ns)
@@ -141,14 +137,15 @@ class StabilizerNode(Node):
         if silent_s >= self.config["input_timeout_s"]:
             sources = self.count_publishers(qos.SKELETON)
             hint = "" if sources else ": is the camera node / skeleton_publisher running?"
-            self.health.error(f"no skeleton input for {silent_s:.0f} s ({sources} publisher(s) on {qos.SKELETON}{hint})")
+            self.health.error(
+                f"no skeleton input for {silent_s:.0f} s ({sources} publisher(s) on {qos.SKELETON}{hint})")
         else:
             seen = self._started_clock_ns if self._last_visitor_clock_ns is None else self._last_visitor_clock_ns
             lonely_s = (now_ns - seen) / NS_PER_S
             if lonely_s >= self.config["no_visitor_s"]:
                 self.health.warn(f"no visitor tracked for {lonely_s:.0f} s (skeletons arrive, but no tracked wrist "
                                  "in the installation volume)")
-        events = {k: v for k, v in self.stabilizer.counters.items() if k not in _INFO_COUNTERS}
+        events = {k: v for k, v in self.hands.stabilizer.counters.items() if k not in _INFO_COUNTERS}
         events["malformed"] = self.malformed
         grown = self._rejections.since_last(events)
         resyncs = grown.pop(_RESYNC, 0)
@@ -157,19 +154,6 @@ class StabilizerNode(Node):
                              f"{describe_counts(grown)}")
         if resyncs:
             self.health.warn(f"skeleton stamps jumped back {resyncs} time(s): filters re-synchronised")
-
-
-def _warm_up(config: StabilizerConfig) -> None:
-    """Run the filter kernels once on a throwaway stabilizer, so their JIT load does not stall the first
-    real skeletons (best effort would drop them)."""
-    import numpy as np
-
-    from bubble_ros.input.skeleton import JOINT_NAMES, make_frame
-
-    scratch = WandStabilizer(config)
-    positions = np.tile(np.array([0.0, 0.0, 2.5], np.float32), (len(JOINT_NAMES), 1))
-    for k in range(3):
-        scratch.update(make_frame(1 + k * 33_000_000, 0, positions))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -6,7 +6,8 @@ and are written without the .rrd footer, whose per-chunk manifest would grow in 
 A mesh is joined with the topology of its own generation. The newest few topologies are kept by generation,
 so a stale one (another graph on the domain, a late duplicate) never evicts the current; a mesh whose
 topology has not arrived yet waits (the newest one only) and is drawn when it comes. Such waits are counted
-in diagnostics, not logged one by one.
+in diagnostics, not logged one by one. Droplets are drawn with the mesh of their header stamp, whichever
+of the two arrives first (viz/pairing.py); unpaired ones are counted.
 """
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
+from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, WandPair
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from bubble_ros.input.errors import InputError
@@ -23,13 +26,14 @@ from bubble_ros.nodes import qos
 from bubble_ros.nodes.health import CounterDelta, Health, describe_counts
 from bubble_ros.nodes.params import Param, ParameterError, declare
 from bubble_ros.nodes.runner import run_node
+from bubble_ros.nodes.tf_static import CameraTfListener
 from bubble_ros.nodes.throttle import ThrottledLog
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.thinfilm import ColourMode
+from bubble_ros.viz.pairing import StampPairing
 from bubble_ros.viz.rerun_logger import OutputMode, RerunLogger, RerunOptions, RrdNaming
 from bubble_ros.viz.rrd_files import Rotation
-from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, WandPair
-from diagnostic_msgs.msg import DiagnosticArray
+from bubble_ros.viz.scene import CameraPose, SkeletonSource
 
 PARAMS = (
     Param("output", OutputMode.SAVE.value, "Where the recording goes. save: .rrd files (a viewer can follow the "
@@ -74,10 +78,9 @@ _TOPOLOGIES_KEPT = 4
 
 @dataclass(frozen=True)
 class _Waiting:
-    """The newest mesh whose topology generation has not arrived yet, with the droplets it would be drawn with."""
+    """The newest mesh whose topology generation has not arrived yet (its droplets wait by stamp)."""
 
     mesh: FilmMesh
-    droplets: Droplets | None
     since_s: float  # time.monotonic() when it arrived
 
 
@@ -105,8 +108,10 @@ class VisualizerNode(Node):
             self.logger = RerunLogger(options)
         except (RenderError, OSError) as exc:
             raise ParameterError(f"parameter 'output' = {output.value!r}: {exc}") from exc
+        # The stabilizer's camera pose from /tf_static; StabilizerConfig's defaults until it arrives.
+        self.camera_tf = CameraTfListener(self, self.on_camera_pose)
         self.topologies: OrderedDict[int, FilmTopology] = OrderedDict()  # by generation, oldest first
-        self.droplets: Droplets | None = None
+        self.droplets: StampPairing[Droplets] = StampPairing()  # droplets by header stamp, for their mesh
         self.wire = None
         self.meshes = 0
         self.rejected = 0
@@ -122,6 +127,7 @@ class VisualizerNode(Node):
         self.create_timer(self.config["diagnostics_period_s"], self.on_health)
         self._rejected_log = ThrottledLog(self.get_logger())  # cheap under a flood of bad input
         self.create_subscription(Skeleton, qos.SKELETON, self.on_skeleton, qos.SKELETON_QOS)
+        self.create_subscription(Skeleton, qos.SKELETON_TRUTH, self.on_truth, qos.SKELETON_QOS)
         self.create_subscription(WandPair, qos.WANDS, self.on_wands, qos.WANDS_QOS)
         self.create_subscription(FilmTopology, qos.FILM_TOPOLOGY, self.on_topology, qos.LATCHED_QOS)
         self.create_subscription(FilmMesh, qos.FILM_MESH, self.on_mesh, qos.MESH_QOS)
@@ -130,13 +136,21 @@ class VisualizerNode(Node):
         self.get_logger().info(f"Rerun output: {output.value} "
                                f"{self.logger.rrd_file if self.logger.rrd_file is not None else self.config['url']}")
 
-    def on_skeleton(self, msg: Skeleton) -> None:
+    def on_skeleton(self, msg: Skeleton, source: SkeletonSource = SkeletonSource.TRACKED) -> None:
         if not self.config["log_skeleton"]:
             return
         try:
-            self.logger.log_skeleton(conv.msg_to_skeleton(msg, require_finite=True))
+            self.logger.log_skeleton(conv.msg_to_skeleton(msg, require_finite=True), source)
         except (InputError, RenderError):
             self.rejected += 1
+
+    def on_truth(self, msg: Skeleton) -> None:
+        """The synthetic source's noiseless body: its own entity, never mixed with the tracked one."""
+        self.on_skeleton(msg, SkeletonSource.GROUND_TRUTH)
+
+    def on_camera_pose(self, translation, rotation) -> None:
+        """Place world/camera (and so the skeletons) with the pose from /tf_static (RenderError if unusable)."""
+        self.logger.set_camera_pose(CameraPose.of(translation, rotation))
 
     def on_wands(self, msg: WandPair) -> None:
         try:
@@ -161,11 +175,20 @@ class VisualizerNode(Node):
         waiting = self._waiting
         if waiting is not None and int(waiting.mesh.topology_generation) == generation:
             self._waiting = None
-            if self._show(waiting.mesh, msg, waiting.droplets):
+            if self._show(waiting.mesh, msg):
                 self.waits_shown += 1
 
     def on_droplets(self, msg: Droplets) -> None:
-        self.droplets = msg
+        """Kept for the mesh of the same stamp; drawn at once (at that stamp) when that mesh came first."""
+        stamp_ns = conv.stamp_to_ns(msg.header.stamp)
+        if not self.droplets.offer(stamp_ns, msg):
+            return
+        try:
+            positions, _, radii = conv.msg_to_droplets(msg)
+            self.logger.log_droplets(stamp_ns, positions, radii)
+        except (ValueError, RenderError) as exc:
+            self.rejected += 1
+            self._rejected_log.warning(f"droplets not shown: {exc}")
 
     def on_mesh(self, msg: FilmMesh) -> None:
         """Draw the mesh with its generation's topology; without one yet, keep it (newest wins) until it comes."""
@@ -174,24 +197,24 @@ class VisualizerNode(Node):
             self.topology_waits += 1
             if self._waiting is not None:
                 self.waits_replaced += 1
-            self._waiting = _Waiting(msg, self.droplets, time.monotonic())
-            self.droplets = None
+            self._waiting = _Waiting(msg, time.monotonic())
             return
         if self._waiting is not None:  # a newer mesh is drawn: the waiting one is out of date
             self.waits_replaced += 1
             self._waiting = None
-        self._show(msg, topology, self.droplets)
+        self._show(msg, topology)
 
-    def _show(self, msg: FilmMesh, topology: FilmTopology, droplets: Droplets | None) -> bool:
-        """Join, check and log one mesh; False (counted, throttled warning) when it does not fit its topology."""
+    def _show(self, msg: FilmMesh, topology: FilmTopology) -> bool:
+        """Join, check and log one mesh with the droplets of its stamp; False (counted, throttled warning) when
+        it does not fit its topology."""
+        stamp_ns = conv.stamp_to_ns(msg.header.stamp)
         try:
-            view = conv.mesh_msgs_to_view(msg, topology, droplets)
-            self.logger.log_snapshot(conv.stamp_to_ns(msg.header.stamp), view)
+            view = conv.mesh_msgs_to_view(msg, topology, self.droplets.take(stamp_ns))
+            self.logger.log_snapshot(stamp_ns, view)
         except (ValueError, RenderError) as exc:
             self.rejected += 1
             self._rejected_log.warning(f"mesh not shown: {exc}")
             return False
-        self.droplets = None
         self.meshes += 1
         self.shown_generation = int(msg.topology_generation)
         self._last_mesh_s = time.monotonic()
@@ -240,8 +263,9 @@ class VisualizerNode(Node):
             "waits_replaced": self.waits_replaced, "mesh_waiting": int(waiting is not None),
             "topology_generation": int(newest.topology_generation) if newest is not None else -1,
             "shown_generation": self.shown_generation,
+            **{f"droplets_{k}": v for k, v in self.droplets.counters.items()},
             "film_logged": self.logger.counters["film_logged"], "rotations": self.logger.counters["rotations"],
-            "rrd_file": str(rrd) if rrd is not None else "", "rrd_bytes": _size(rrd)}
+            "rrd_file": str(rrd) if rrd is not None else "", "rrd_bytes": _size(rrd), **self.camera_tf.values()}
         self.diag_pub.publish(self.health.report(self.get_clock().now().nanoseconds, values,
                                                  ok_text="showing the film"))
 

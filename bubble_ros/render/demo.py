@@ -103,8 +103,9 @@ def main(argv: list[str] | None = None) -> None:
     args.out_dir.mkdir(parents=True, exist_ok=True)
     snap = sphere_snapshot()
     camera = orbit_camera((0.0, 0.0, 1.5), 2.2, azimuth_deg=30.0, elevation_deg=10.0)
+    width, height = args.size
     for mode in ColourMode:
-        path = write_png(args.out_dir / f"sphere_{mode.value}.png", render_snapshot(snap, camera, *args.size, mode))
+        path = write_png(args.out_dir / f"sphere_{mode.value}.png", render_snapshot(snap, camera, width, height, mode))
         print(f"wrote {path}")
     rng = np.random.default_rng(0)
     thickness, cos_view = rng.uniform(0.0, 3e-6, 100_000), rng.uniform(0.0, 1.0, 100_000)

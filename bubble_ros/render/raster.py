@@ -6,10 +6,11 @@ film is light reflected off both faces, so it is added on top of what lies behin
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 from numba import njit
@@ -52,15 +53,22 @@ class Stick:
 
 
 class SnapshotLike(Protocol):
-    """The FilmSnapshot fields the renderer reads (docs/design.md)."""
+    """The FilmSnapshot fields the renderer reads (docs/design.md); read-only, so frozen views fit too."""
 
-    positions: np.ndarray
-    thickness: np.ndarray
-    air_flow: np.ndarray
-    triangles: np.ndarray
-    wire: np.ndarray
-    droplet_positions: np.ndarray
-    droplet_radii: np.ndarray
+    @property
+    def positions(self) -> np.ndarray: ...
+    @property
+    def thickness(self) -> np.ndarray: ...
+    @property
+    def air_flow(self) -> np.ndarray: ...
+    @property
+    def triangles(self) -> np.ndarray: ...
+    @property
+    def wire(self) -> np.ndarray: ...
+    @property
+    def droplet_positions(self) -> np.ndarray: ...
+    @property
+    def droplet_radii(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -108,7 +116,8 @@ def orbit_camera(target: Sequence[float], distance: float, azimuth_deg: float = 
     az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
     offset = distance * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     eye = np.asarray(target, dtype=np.float64) + offset
-    return Camera(eye=tuple(eye), target=tuple(float(t) for t in target), fov_y_deg=fov_y_deg)
+    tx, ty, tz = target
+    return Camera(eye=tuple(eye), target=(float(tx), float(ty), float(tz)), fov_y_deg=fov_y_deg)
 
 
 def vertex_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -280,9 +289,10 @@ def _stick_samples(sticks: Sequence[Stick]) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def _checked(name: str, array: object, columns: int | None, dtype: type) -> np.ndarray:
-    out = np.ascontiguousarray(array, dtype=dtype)
+    out: np.ndarray = np.ascontiguousarray(array, dtype=dtype)
     if columns is None and out.ndim != 1 or columns is not None and (out.ndim != 2 or out.shape[1] != columns):
-        raise RenderError(f"snapshot.{name} has shape {out.shape}, expected ({'N' if columns is None else f'N,{columns}'})")
+        expected = "N" if columns is None else f"N,{columns}"
+        raise RenderError(f"snapshot.{name} has shape {out.shape}, expected ({expected})")
     if out.dtype.kind == "f" and not np.all(np.isfinite(out)):
         raise RenderError(f"snapshot.{name} holds non-finite values")
     return out
@@ -294,7 +304,7 @@ def _wire_samples(wire: np.ndarray, spacing_m: float) -> np.ndarray:
         return wire
     closed = np.vstack([wire, wire[:1]])
     pieces = []
-    for start, end in zip(closed[:-1], closed[1:]):
+    for start, end in zip(closed[:-1], closed[1:], strict=True):
         count = max(int(np.ceil(np.linalg.norm(end - start) / spacing_m)), 1)
         steps = np.arange(count)[:, None] / count
         pieces.append(start + steps * (end - start))

@@ -30,7 +30,8 @@ def measure_rate(options: RerunOptions, seconds: float = 4.0, rings: int = 71, s
             stamp = frame * FRAME_NS
             phase = 2.0 * np.pi * frame / 50.0
             # every vertex moves every frame, as a live film does (no free compression from repeats)
-            snap.positions = (rest * (1.0 + 0.02 * np.sin(phase)) + rng.normal(0.0, 1e-4, rest.shape)).astype(np.float32)
+            wobble = rest * (1.0 + 0.02 * np.sin(phase)) + rng.normal(0.0, 1e-4, rest.shape)
+            snap.positions = wobble.astype(np.float32)
             snap.thickness = (thickness * (1.0 + 0.1 * np.sin(phase + rest[:, 2]))).astype(np.float32)
             hand = np.array([0.4 * np.cos(phase), 0.0, 1.2 + 0.2 * np.sin(phase)], dtype=np.float32)
             noisy = hand + rng.normal(0.0, 0.01, 3).astype(np.float32)

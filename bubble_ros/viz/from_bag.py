@@ -1,25 +1,32 @@
 """Pictures and Rerun recordings from a bag: film frames to PNG/GIF, every bubble_ros topic to an .rrd.
 
-Topics are found by type, so any recording of the graph works. Pure (rosbags + mcap, no rclpy).
+Topics are found by type, so any recording of the graph works. No rclpy: the messages rosbags decodes go
+through the converters the nodes use (io/messages.py), so a bag is read exactly as the live visualizer reads.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections import OrderedDict
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
+from bubble_ros.input.errors import InputError
+from bubble_ros.io import messages as conv
 from bubble_ros.io.bag_needs import ExitCode, Need, fail, lacking
 from bubble_ros.io.bags import BagReader
 from bubble_ros.io.errors import BagError
-from bubble_ros.render.demo import DemoSnapshot
+from bubble_ros.io.messages import MeshView
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.raster import Camera, orbit_camera, render_snapshot, write_gif, write_png
 from bubble_ros.render.thinfilm import ColourMode
-from bubble_ros.viz.rerun_logger import BodySample, OutputMode, RerunLogger, RerunOptions, WandSample
+from bubble_ros.viz.pairing import StampPairing
+from bubble_ros.viz.rerun_logger import OutputMode, RerunLogger, RerunOptions
 from bubble_ros.viz.scene import SkeletonSource
 
 MESH = "bubble_ros_msgs/msg/FilmMesh"
@@ -28,66 +35,102 @@ DROPLETS = "bubble_ros_msgs/msg/Droplets"
 SKELETON = "bubble_ros_msgs/msg/Skeleton"
 WAND_PAIR = "bubble_ros_msgs/msg/WandPair"
 DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
+TOPOLOGIES_KEPT = 8   # generations whose triangles are kept for meshes still to come
+SKIPS = ("mesh_without_topology", "mesh_rejected", "droplets_rejected", "droplets_unmatched")
 
 
-def stamp_ns(header: Any) -> int:
-    """Integer nanoseconds of a std_msgs/Header."""
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+@dataclass(frozen=True)
+class LateDroplets:
+    """Droplets recorded after their mesh was given out: drawn on their own at the mesh's stamp."""
 
-
-def _xyz(p: Any) -> np.ndarray:
-    return np.array([p.x, p.y, p.z], dtype=np.float32)
-
-
-def _wand(msg: Any) -> WandSample:
-    return WandSample(_xyz(msg.pose.position), _xyz(msg.raw_position), _xyz(msg.smoothed_position), bool(msg.tracked))
+    stamp_ns: int
+    positions: np.ndarray
+    radii: np.ndarray
 
 
 class SnapshotAssembler:
-    """Joins FilmMesh with the FilmTopology of its generation (and the latest Droplets) into snapshots."""
+    """Joins each FilmMesh with the FilmTopology of its generation and the Droplets of its header stamp
+    (conv.mesh_msgs_to_view, the visualizer's join). A mesh is given out when the next one arrives (or at
+    `finish`), so droplets recorded just after their mesh still join it; later ones come out as LateDroplets.
+    Meshes without their topology or that fail the checks are counted, not drawn."""
 
     def __init__(self) -> None:
-        self.triangles: dict[int, np.ndarray] = {}
-        self.droplets: Any = None
-        self.meshes_without_topology = 0
+        self.topologies: OrderedDict[int, Any] = OrderedDict()
+        self.droplets: StampPairing[Any] = StampPairing()
+        self._pending: tuple[Any, Any] | None = None   # (mesh, topology) waiting for its droplets
+        self.counters: dict[str, int] = {"mesh_without_topology": 0, "mesh_rejected": 0, "droplets_rejected": 0}
 
-    def add(self, msgtype: str, msg: Any) -> DemoSnapshot | None:
-        """Feed one message; returns a snapshot when a FilmMesh with known topology arrives."""
+    @property
+    def meshes_without_topology(self) -> int:
+        return self.counters["mesh_without_topology"]
+
+    def add(self, msgtype: str, msg: Any) -> Iterator[tuple[int, MeshView] | LateDroplets]:
+        """Feed one message; yields the (stamp_ns, snapshot) of the previous mesh when a mesh arrives, and
+        LateDroplets for droplets whose mesh was already given out."""
         if msgtype == TOPOLOGY:
-            self.triangles[int(msg.topology_generation)] = np.asarray(msg.triangles, dtype=np.uint32).reshape(-1, 3)
+            generation = int(msg.topology_generation)
+            self.topologies.pop(generation, None)
+            self.topologies[generation] = msg
+            while len(self.topologies) > TOPOLOGIES_KEPT:
+                self.topologies.popitem(last=False)
         elif msgtype == DROPLETS:
-            self.droplets = msg
+            stamp = conv.stamp_to_ns(msg.header.stamp)
+            if self.droplets.offer(stamp, msg):
+                try:
+                    positions, _, radii = conv.msg_to_droplets(msg)
+                except ValueError:
+                    self.counters["droplets_rejected"] += 1
+                    return
+                yield LateDroplets(stamp, positions, radii)
         elif msgtype == MESH:
-            triangles = self.triangles.get(int(msg.topology_generation))
-            if triangles is None:
-                self.meshes_without_topology += 1
-                return None
-            drops = self.droplets
-            return DemoSnapshot(
-                positions=np.asarray(msg.positions, dtype=np.float32).reshape(-1, 3),
-                thickness=np.asarray(msg.thickness, dtype=np.float32),
-                air_flow=np.asarray(msg.air_flow, dtype=np.float32),
-                triangles=triangles, topology_generation=int(msg.topology_generation),
-                film_offsets=np.asarray(msg.film_offsets, dtype=np.uint32),
-                film_states=np.asarray(msg.film_states, dtype=np.uint8),
-                film_volumes=np.asarray(msg.film_volumes, dtype=np.float32),
-                wire=np.asarray(msg.wire, dtype=np.float32).reshape(-1, 3),
-                solution_level=float(msg.solution_level),
-                droplet_positions=np.zeros((0, 3), np.float32) if drops is None
-                else np.asarray(drops.positions, dtype=np.float32).reshape(-1, 3),
-                droplet_radii=np.zeros(0, np.float32) if drops is None else np.asarray(drops.radii, dtype=np.float32),
-            )
-        return None
+            topology = self.topologies.get(int(msg.topology_generation))
+            if topology is None:
+                self.counters["mesh_without_topology"] += 1
+                return
+            yield from self.finish()
+            self._pending = (msg, topology)
+
+    def finish(self) -> Iterator[tuple[int, MeshView]]:
+        """The mesh still waiting for droplets (at the end of the bag)."""
+        if self._pending is None:
+            return
+        (mesh, topology), self._pending = self._pending, None
+        stamp = conv.stamp_to_ns(mesh.header.stamp)
+        try:
+            view = conv.mesh_msgs_to_view(mesh, topology, self.droplets.take(stamp))
+        except ValueError:
+            self.counters["mesh_rejected"] += 1
+            return
+        yield stamp, view
+
+    def all_counters(self) -> dict[str, int]:
+        """Own counters and the droplet pairing's (prefixed droplets_)."""
+        return {**self.counters, **{f"droplets_{k}": v for k, v in self.droplets.counters.items()}}
 
 
-def snapshots(reader: BagReader) -> Iterator[tuple[int, DemoSnapshot]]:
+def snapshots(reader: BagReader) -> Iterator[tuple[int, MeshView]]:
     """(stamp_ns, snapshot) for every film frame of the bag whose topology is in the bag."""
     assembler = SnapshotAssembler()
     for _, msgtype, _, msg in reader.decoded():
-        snap = assembler.add(msgtype, msg)
-        if snap is not None:
-            yield stamp_ns(msg.header), snap
-    reader.counters["mesh_without_topology"] += assembler.meshes_without_topology
+        for out in assembler.add(msgtype, msg):
+            if not isinstance(out, LateDroplets):
+                yield out
+    yield from assembler.finish()
+    for key, value in assembler.all_counters().items():
+        if key in SKIPS:  # what was not drawn (not the droplets that joined their mesh)
+            reader.counters[key] += value
+
+
+def _figures(msg: Any) -> dict[str, float]:
+    """The numeric values of a DiagnosticArray as {status/key: value} (text values are not series)."""
+    figures = {}
+    for status_name, values in conv.diagnostics_values(msg).items():
+        for key, text in values.items():
+            try:
+                figures[f"{status_name}/{key}"] = float(text)
+            except ValueError:
+                continue
+    return figures
 
 
 def render_bag(bag: str | Path | BagReader, out_dir: str | Path, every: int = 1, width: int = 640, height: int = 480,
@@ -114,33 +157,38 @@ def render_bag(bag: str | Path | BagReader, out_dir: str | Path, every: int = 1,
 
 
 def bag_to_rerun(bag: str | Path | BagReader, logger: RerunLogger) -> dict[str, int]:
-    """Log every bubble_ros topic of a bag through logger; returns the reader's skip counters."""
+    """Log every bubble_ros topic of a bag through logger; returns the reader's skip counters and the
+    messages rejected by the converters (never drawn)."""
     reader = bag if isinstance(bag, BagReader) else BagReader(bag)
     assembler = SnapshotAssembler()
+    rejected = {"skeleton_rejected": 0, "wands_rejected": 0}
+
+    def log_film(outputs: Iterator[tuple[int, MeshView] | LateDroplets]) -> None:
+        for out in outputs:
+            if isinstance(out, LateDroplets):
+                logger.log_droplets(out.stamp_ns, out.positions, out.radii)
+            else:
+                logger.log_snapshot(*out)
+
     for topic, msgtype, _, msg in reader.decoded():
         if msgtype == SKELETON:  # tracked and ground-truth bodies go to their own entities
-            names = tuple(msg.joint_names)
-            logger.log_skeleton(BodySample(stamp_ns(msg.header), int(msg.body_id), names,
-                                      np.asarray(msg.positions, np.float32).reshape(-1, 3),
-                                      np.asarray(msg.confidence, np.float32), np.asarray(msg.tracking_state)),
-                                SkeletonSource.of_topic(topic))
+            try:
+                logger.log_skeleton(conv.msg_to_skeleton(msg, require_finite=True), SkeletonSource.of_topic(topic))
+            except (InputError, RenderError):
+                rejected["skeleton_rejected"] += 1
         elif msgtype == WAND_PAIR:
-            logger.log_wands(stamp_ns(msg.header), _wand(msg.left), _wand(msg.right))
+            try:
+                logger.log_wands(conv.stamp_to_ns(msg.header.stamp), *conv.msg_to_wand_views(msg))
+            except InputError:
+                rejected["wands_rejected"] += 1
         elif msgtype == DIAGNOSTICS:
-            figures = {}
-            for status in msg.status:
-                for pair in status.values:
-                    try:
-                        figures[f"{status.name}/{pair.key}"] = float(pair.value)
-                    except ValueError:
-                        continue  # text values are not series
-            logger.log_diagnostics(stamp_ns(msg.header), figures)
+            logger.log_diagnostics(conv.stamp_to_ns(msg.header.stamp), _figures(msg))
         elif msgtype in (MESH, TOPOLOGY, DROPLETS):
-            snap = assembler.add(msgtype, msg)
-            if snap is not None:
-                logger.log_snapshot(stamp_ns(msg.header), snap)
+            log_film(assembler.add(msgtype, msg))
+    log_film(assembler.finish())
     counters = dict(reader.counters)
-    counters["mesh_without_topology"] = assembler.meshes_without_topology
+    counters.update(assembler.all_counters())
+    counters.update(rejected)
     if reader.truncated:
         counters["truncated_bytes"] = reader.truncated_bytes
         counters["recovered_messages"] = reader.yielded
@@ -168,7 +216,8 @@ def main_render(argv: list[str] | None = None) -> int:
         missing = lacking(reader, Need.FILM)  # e.g. a skeleton-only bag: says to replay it first
         if missing:
             return fail(missing, ExitCode.LACKS)
-        paths = render_bag(reader, args.out_dir, args.every, *args.size, ColourMode(args.mode), gif_fps=args.gif_fps)
+        width, height = args.size
+        paths = render_bag(reader, args.out_dir, args.every, width, height, ColourMode(args.mode), gif_fps=args.gif_fps)
     except (BagError, RenderError, OSError) as exc:  # a torn bag that gave nothing says so here
         return fail(str(exc))
     if reader.truncated:

@@ -99,11 +99,11 @@ def measure_node(frames: int, rrd: Path, legacy: bool, tick_every: int, samples:
                  seed: int = 0) -> MemoryRun:
     """The VisualizerNode fed the SyntheticFeed's data as messages through its subscription callbacks."""
     import rclpy
+    from bubble_ros_msgs.msg import WandPair
     from rclpy.parameter import Parameter
 
     from bubble_ros.io import messages as conv
     from bubble_ros.nodes.visualizer import VisualizerNode
-    from bubble_ros_msgs.msg import WandPair
 
     overrides = [Parameter("rrd_path", value=str(rrd))]
     if legacy:  # what the node did before: one exact file with the footer, Rerun's 0.2 s batches
@@ -177,8 +177,8 @@ def main(argv: list[str] | None = None) -> None:
     quarter = max(1, len(run.samples) // 4)
     marks = ", ".join(f"{f}: {r:.1f}" for f, r in run.samples[::quarter])
     per_1000 = run.quarter_growth_per_1000()
-    print(f"{'visualizer node, ' if args.node else ''}{'legacy' if args.legacy else 'fixed'} options, flush every {tick_every} frames; RSS MB at frame "
-          f"{marks}; last {run.samples[-1][1]:.1f}; "
+    print(f"{'visualizer node, ' if args.node else ''}{'legacy' if args.legacy else 'fixed'} options, "
+          f"flush every {tick_every} frames; RSS MB at frame {marks}; last {run.samples[-1][1]:.1f}; "
           f"after close {run.closed_mb:.1f}")
     print(f"growth first->last quarter: {per_1000:.2f} MB per 1,000 frames = {per_1000 * 1.8:.2f} MB per live "
           f"minute at 30 Hz")

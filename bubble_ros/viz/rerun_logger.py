@@ -20,11 +20,12 @@ from __future__ import annotations
 import os
 import time
 from collections import Counter, OrderedDict, deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import timedelta
 from enum import Enum
 from pathlib import Path
-from typing import Any, Mapping, Protocol
+from typing import Any, Protocol
 from urllib.parse import urlparse
 
 import numpy as np
@@ -114,6 +115,12 @@ class RerunOptions:
     def saves(self) -> bool:
         return self.output in (OutputMode.SAVE, OutputMode.SAVE_AND_CONNECT)
 
+    def save_path(self) -> Path:
+        """rrd_path of a save mode, which must be set (validate() says so first)."""
+        if self.rrd_path is None:
+            raise RenderError(f"output {self.output.value} needs rrd_path")
+        return Path(self.rrd_path)
+
     def validate(self) -> None:
         """Raise RenderError for settings that cannot work."""
         if self.saves and self.rrd_path is None:
@@ -135,12 +142,16 @@ class RerunOptions:
 
 
 class WandLike(Protocol):
-    """What log_wands reads of a wand (input.stabilizer.WandState has these)."""
+    """What log_wands reads of a wand (input.stabilizer.WandState and io.messages.WandView have these)."""
 
-    position: np.ndarray
-    raw_position: np.ndarray
-    smoothed_position: np.ndarray
-    tracked: bool
+    @property
+    def position(self) -> np.ndarray: ...
+    @property
+    def raw_position(self) -> np.ndarray: ...
+    @property
+    def smoothed_position(self) -> np.ndarray: ...
+    @property
+    def tracked(self) -> bool: ...
 
 
 @dataclass
@@ -219,10 +230,10 @@ class RerunLogger:
         self.files: SessionFiles | None = None  # session naming: the files of this start
         path = options.rrd_path
         if stream is None and options.saves and options.naming is RrdNaming.SESSION:
-            self.files = SessionFiles(Path(options.rrd_path), options.rotation)
+            self.files = SessionFiles(options.save_path(), options.rotation)
             path = self._open_file()
         elif options.saves:
-            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            options.save_path().parent.mkdir(parents=True, exist_ok=True)
         self.stream = stream if stream is not None else _stream(options, path)
         self._owns_stream = stream is None
         self.camera = options.camera
@@ -246,7 +257,7 @@ class RerunLogger:
         """The file being written now (None when not saving)."""
         if self.files is not None:
             return self.files.current
-        return Path(self.options.rrd_path) if self.options.saves else None
+        return self.options.save_path() if self.options.saves else None
 
     def rotate(self) -> Path:
         """Finish the current file and go on in the next one (same recording id: a viewer joins them)."""

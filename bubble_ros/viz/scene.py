@@ -7,9 +7,9 @@ as they are under `world/camera`, whose Transform3D is the stabilizer's own came
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Sequence
 
 import numpy as np
 import rerun as rr
@@ -60,6 +60,14 @@ class CameraPose:
         rows = tuple(tuple(float(v) for v in row) for row in config.rotation())
         x, y, z = (float(v) for v in config.camera_translation_m)
         return cls((x, y, z), rows, float(config.scale))  # type: ignore[arg-type]
+
+    @classmethod
+    def of(cls, translation: Sequence[float] | np.ndarray, rotation: Sequence[Sequence[float]] | np.ndarray,
+           scale: float = 1.0) -> CameraPose:
+        """A pose from a 3-vector and a 3x3 rotation (e.g. a /tf_static transform, which has no scale)."""
+        rows = tuple(tuple(float(v) for v in row) for row in np.asarray(rotation, dtype=np.float64).reshape(3, 3))
+        x, y, z = (float(v) for v in np.asarray(translation, dtype=np.float64).reshape(3))
+        return cls((x, y, z), rows, float(scale))  # type: ignore[arg-type]
 
     def validate(self) -> None:
         """RenderError unless the pose is finite, a proper rotation and a positive scale."""

@@ -4,7 +4,7 @@ name: fig11a
 figure: 11a
 description: 'Bursting with the two-wand tool: crack front and aerosol droplets (13056).'
 tool: {kind: two_wand, particles: 13056, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03,
-  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0}
+  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0, air_mass: true}
 input: {source: up_down, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md

@@ -14,6 +14,7 @@ tool:
   refill_z: 0.6                 # the ring (right wand) held below 0.6 m for 0.5 s refills: docs/film.md
   refill_hold_s: 0.5
   refill_after_absent_s: 5.0
+  air_mass: true                # entrained-air inertia (core/inertia.py; docs/integration.md)
 input: {source: single_wand_lift, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md

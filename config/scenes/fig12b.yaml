@@ -5,7 +5,7 @@ figure: 12b
 description: 'Our method: air flow transfer (Algorithm 2) drives detailed deformation
   (11328).'
 tool: {kind: two_wand, particles: 11328, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03,
-  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0}
+  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0, air_mass: true}
 input: {source: straight, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md

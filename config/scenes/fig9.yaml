@@ -6,7 +6,7 @@ description: 'Soap-solution control: each bubble uses 0.25 of the solution, film
   follow at 1.0, 0.75, 0.5.'
 tool: {kind: two_wand, particles: 10000, wire_height: 0.6, wire_top_length: 0.8, w_e: 0.03,
   solution_per_bubble: 0.25, min_solution: 0.5, refill_z: 0.6, refill_hold_s: 0.5,
-  refill_after_absent_s: 5.0}   # no trickle: the figure runs dry after three films
+  refill_after_absent_s: 5.0, air_mass: true}   # no trickle: the figure runs dry after three films
 input: {source: up_down, seed: 0, duration_s: 30.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md

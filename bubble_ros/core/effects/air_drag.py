@@ -5,21 +5,24 @@ frame by air_inflow / air_transfer / air_pressure):
 - pressure drag on the normal relative speed w = (v_i − u_i)·n_i: ½ ρ_air C_d w² per area, i.e.
   dw/dt = −k w|w| with k = ρ_air C_d A_i / (2 m_i). It is stiff (τ ≈ 1–3 ms at 0.5 m/s), so each
   substep applies its exact solution w ← w / (1 + k|w|h): stable for any h, never overshooting u.
-- linear drag −rate m_i (v_i − u_i) (skin friction and the slow fall of bubbles); `rate` enters the
-  step bound as a damping rate.
+- linear drag at `rate` (skin friction and the slow fall of bubbles), v − u ← (v − u)·exp(−rate·h), also exact.
+Both are fixed once per frame (targets, coefficients) and applied by the integration pass of every substep
+(integrate.relaxed_euler), so the drag costs no force pass and adds nothing to the step bound.
 The relative air of attached films is capped at the fastest wand speed (the air the wands drag cannot
 outrun the wands), so the film moves about as fast as the air and the wands that push it.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numba import njit
 
-from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.effects.base import EffectBase
+from bubble_ros.core.model import Control, FilmState, Model, Relaxation, State
 from bubble_ros.core.params import from_mapping, ranged
 
 AIR_DENSITY = 1.2     # kg/m^3
@@ -36,15 +39,12 @@ class Params:
 
 
 @njit(cache=True)
-def air_coupling_forces(v, mass, inv_mass, alive, area, normal, air, film_of_vertex, capped, cap, wind, rate,
-                        half_rho_cd, h, f):  # pragma: no cover - numba
-    """f_i += m_i Δv_i / h with Δv_i the exact pressure-drag relaxation of this substep, plus linear drag.
-
-    The air u_i = wind + air_i (|air_i| ≤ cap on films with capped[film]) and the normal n_i are per frame.
-    """
-    for i in range(v.shape[0]):
-        if inv_mass[i] <= 0.0 or not alive[i]:
-            continue
+def drag_targets(alive, inv_mass, area, air, film_of_vertex, capped, cap, wind, half_rho_cd, target, quadratic,
+                 active):  # pragma: no cover - numba
+    """Per frame: the air u_i = wind + air_i (|air_i| ≤ cap on films with capped[film]), the pressure-drag
+    coefficient k_i = ½ρC_d A_i / m_i (1/m) and which particles the air drags (alive and free)."""
+    for i in range(air.shape[0]):
+        active[i] = alive[i] and inv_mass[i] > 0.0
         ax = air[i, 0]
         ay = air[i, 1]
         az = air[i, 2]
@@ -55,30 +55,10 @@ def air_coupling_forces(v, mass, inv_mass, alive, area, normal, air, film_of_ver
                 ax *= s
                 ay *= s
                 az *= s
-        ux = wind[0] + ax
-        uy = wind[1] + ay
-        uz = wind[2] + az
-        m = 1.0 / inv_mass[i]
-        rx = v[i, 0] - ux
-        ry = v[i, 1] - uy
-        rz = v[i, 2] - uz
-        fx = -rate * mass[i] * rx
-        fy = -rate * mass[i] * ry
-        fz = -rate * mass[i] * rz
-        nx = normal[i, 0]
-        ny = normal[i, 1]
-        nz = normal[i, 2]
-        w = rx * nx + ry * ny + rz * nz
-        k = half_rho_cd * area[i] * inv_mass[i]
-        if k > 0.0 and w != 0.0:
-            dw = w / (1.0 + k * abs(w) * h) - w       # exact step of dw/dt = -k w|w|
-            c = m * dw / h
-            fx += c * nx
-            fy += c * ny
-            fz += c * nz
-        f[i, 0] += fx
-        f[i, 1] += fy
-        f[i, 2] += fz
+        target[i, 0] = wind[0] + ax
+        target[i, 1] = wind[1] + ay
+        target[i, 2] = wind[2] + az
+        quadratic[i] = half_rho_cd * area[i] * inv_mass[i] if active[i] else 0.0
 
 
 def fastest_wand_speed(control: Control) -> float:
@@ -89,43 +69,34 @@ def fastest_wand_speed(control: Control) -> float:
     return max(speeds, default=0.0)
 
 
-class AirDrag:
-    """Exact-in-step pressure drag toward the air's velocity plus linear drag; the latter sets its damping rate."""
+class AirDrag(EffectBase):
+    """Exact-in-step pressure drag toward the air's velocity plus linear drag, fixed per frame and applied by
+    the integrator's relaxation (model.Relaxation) in every substep: no force pass, no step bound."""
 
     name = "air_drag"
+    per_substep = False
 
     def __init__(self, params: Params) -> None:
         self.params = params
         self.wind = np.array(params.wind, dtype=np.float64)
         self._half_rho_cd = 0.5 * params.air_density * params.drag_coefficient
-        self._capped = np.zeros(0, dtype=np.bool_)
-        self._cap = 0.0
+        self._relaxation: Relaxation | None = None
 
-    def rebuild(self, model: Model) -> None:
-        """Nothing depends on topology."""
-
-    def frame(self, model: Model, state: State, control: Control, dt: float) -> None:
-        """This frame's air cap: attached films' air is no faster than the fastest wand."""
-        self._capped = state.film_state == np.uint8(FilmState.ATTACHED)
-        self._cap = fastest_wand_speed(control)
-
-    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
+        """This frame's air targets and drag coefficients (attached films' air no faster than the fastest wand)."""
         n = model.n_particles
-        if state.air_velocity.shape != (n, 3) or state.normal.shape != (n, 3) or state.area.shape != (n,) \
-                or self._capped.shape[0] != model.n_films:
-            self.frame(model, state, control, h)          # called outside Simulation: per-frame fields missing
-            state.air_velocity = np.zeros((n, 3)) if state.air_velocity.shape != (n, 3) else state.air_velocity
-            state.normal = np.zeros((n, 3)) if state.normal.shape != (n, 3) else state.normal
-            state.area = np.zeros(n) if state.area.shape != (n,) else state.area
-        air_coupling_forces(state.v, model.mass, model.inv_mass, state.alive, state.area, state.normal,
-                            state.air_velocity, model.film_of_vertex, self._capped, self._cap, self.wind,
-                            float(self.params.rate), self._half_rho_cd, float(h), forces)
+        r = self._relaxation
+        if r is None or r.target.shape[0] != n:
+            r = Relaxation(np.zeros((n, 3)), state.normal, np.zeros(n), np.zeros(n, dtype=np.bool_),
+                           float(self.params.rate))
+        r.normal = state.normal
+        capped = state.film_state == np.uint8(FilmState.ATTACHED)
+        drag_targets(state.alive, model.inv_mass, state.area, state.air_velocity, model.film_of_vertex, capped,
+                     fastest_wand_speed(control), self.wind, self._half_rho_cd, r.target, r.quadratic, r.active)
+        self._relaxation = r
 
-    def omega_sq_bound(self, model: Model, state: State) -> float:
-        return 0.0
-
-    def damping_rate(self, model: Model, state: State) -> float:
-        return float(self.params.rate)      # the pressure drag is integrated exactly: no bound needed
+    def relaxation(self) -> Relaxation | None:
+        return self._relaxation
 
 
 def build(params: Mapping[str, Any], model: Model) -> AirDrag:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.effects.film_kernels import check_range, parse_enum, reject_unknown
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
@@ -87,7 +88,7 @@ def end_particles(model: Model) -> np.ndarray:
     return mask & (model.inv_mass > 0.0)
 
 
-class AirInflowEffect:
+class AirInflowEffect(EffectBase):
     """The wand-driven air at the film (Eq. 5, 6): written per frame into state.air_velocity, no force of its own."""
 
     name = "air_inflow"
@@ -104,7 +105,7 @@ class AirInflowEffect:
         target = end_particles(model) if self.params.target is InflowTarget.END_PARTICLES else model.inv_mass > 0.0
         self._target = target
 
-    def frame(self, model: Model, state: State, control: Control, dt: float) -> None:
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """Add the Eq. 5 air (capped at the fastest wand speed) to the free particles of attached films."""
         p = self.params
         vl, vr, gate = wand_gate(control)

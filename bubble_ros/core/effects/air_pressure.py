@@ -18,8 +18,14 @@ from enum import Enum
 import numpy as np
 from numba import njit
 
-from bubble_ros.core.effects.film_kernels import (check_range, film_signed_volumes, parse_enum, reject_unknown,
-                                                  vertex_area_vectors)
+from bubble_ros.core.effects.base import EffectBase
+from bubble_ros.core.effects.film_kernels import (
+    check_range,
+    film_signed_volumes,
+    parse_enum,
+    reject_unknown,
+    vertex_area_vectors,
+)
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
 
@@ -89,13 +95,15 @@ def pressure_stiffness(area_vec, area, mass, ring_ptr, film_of_vertex, alive, bu
     return best + geometric
 
 
-class AirPressureEffect:
+class AirPressureEffect(EffectBase):
     """Boyle pressure on closed bubbles (Eq. 10–11 or the physical ΔP·∂V/∂x)."""
 
     name = "air_pressure"
 
     def __init__(self, params: Params, model: Model) -> None:
         self.params = params
+        # the physical Boyle force acts every substep; the paper form only sets the air once per frame
+        self.per_substep = params.form is PressureForm.PHYSICAL
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -122,12 +130,8 @@ class AirPressureEffect:
         p_in0 = p.atmospheric_pressure + 4.0 * p.gamma / np.maximum(r0, 1e-12)
         return p_in0 * volume0 / np.maximum(volume, 1e-300)
 
-    @property
-    def per_substep(self) -> bool:
-        """The physical Boyle force acts every substep; the paper form only sets the air once per frame."""
-        return self.params.form is PressureForm.PHYSICAL
 
-    def frame(self, model: Model, state: State, control: Control, dt: float) -> None:
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """Paper form: add gain · (P_cur/P0) · air to the air velocity of every live bubble particle."""
         p = self.params
         if p.form is not PressureForm.PAPER or not (state.film_state == np.uint8(FilmState.BUBBLE)).any():

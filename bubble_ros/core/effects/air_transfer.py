@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from bubble_ros.core.effects.air_inflow import inflow_air, parse_common, wand_gate
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.effects.film_kernels import check_range
 from bubble_ros.core.model import Control, FilmState, Model, State
 
@@ -85,7 +86,7 @@ def transfer_air(x, air, ring_ptr, ring_nbr, alive, lambda_air, decay, out):
             out[j, 2] = 0.0
 
 
-class AirTransferEffect:
+class AirTransferEffect(EffectBase):
     """Propagates state.air one ring per frame from the wire inward; attached films feel it as air velocity."""
 
     name = "air_transfer"
@@ -116,7 +117,7 @@ class AirTransferEffect:
                      self._next)
         state.air[:] = self._next
 
-    def frame(self, model: Model, state: State, control: Control, dt: float) -> None:
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """Propagate once, then add gain · air to the air velocity of free particles of attached films."""
         self.propagate(model, state, control, dt)
         if self.params.gain == 0.0:

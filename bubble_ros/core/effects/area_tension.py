@@ -19,13 +19,15 @@ triangle's block semidefinite.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from enum import Enum
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
 
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.geometry import _corner
 from bubble_ros.core.integrate import SpringJacobian
@@ -227,7 +229,7 @@ def zero_rest_omega_sq(ring_ptr, ring_k, inv_mass):  # pragma: no cover - numba
     return row.max() if n > 0 else 0.0
 
 
-class AreaTension:
+class AreaTension(EffectBase):
     """-2γ∇Area surface tension, with its Gershgorin stability bound and an implicit Jacobian."""
 
     name = "area_tension"

@@ -1,16 +1,23 @@
 """The one interface every physical effect implements, and the lazy registry of effect modules.
 
 A scene lists effects by name; only those modules are imported and built, so an effect that is off
-allocates nothing and costs no time.
+allocates nothing and costs no time. Each effect runs at one of two rates (multi-rate stepping):
+- `frame(model, state, control, forces, dt)` once per frame before the substeps: slowly changing work (air,
+  drainage, the bursting front, the collision broad phase) and frame-constant forces (gravity) added to
+  `forces`, which every substep of that frame then carries;
+- `apply(model, state, control, forces, h)` in every substep, only for effects with `per_substep` True: the
+  stiff forces that set the step bound (springs, area tension, contacts, Boyle pressure).
 """
 from __future__ import annotations
 
 import importlib
-from typing import Any, Mapping, Protocol
+from collections.abc import Mapping
+from typing import Any, Protocol
 
 import numpy as np
 
-from bubble_ros.core.model import Control, Model, State
+from bubble_ros.core.integrate import SpringJacobian
+from bubble_ros.core.model import Control, Model, Relaxation, State
 
 # Effect name (as written in scene YAML) -> module under bubble_ros.core.effects.
 EFFECT_MODULES: dict[str, str] = {
@@ -28,21 +35,83 @@ EFFECT_MODULES: dict[str, str] = {
 
 
 class Effect(Protocol):
-    """A physical effect: accumulates forces, and reports what it adds to the stability bound."""
+    """A physical effect: per-frame and per-substep work, and what it adds to the stability bound."""
 
     name: str
+    per_substep: bool          # False: `apply` is never called (all its work is in `frame`)
 
     def rebuild(self, model: Model) -> None:
         """Re-derive any per-topology workspace after the topology generation changed."""
 
+    def remap(self, old_to_new: np.ndarray) -> None:
+        """Carry per-particle data through the coming compaction (old index -> new, -1 dropped)."""
+
+    def link(self, effects: Mapping[str, Effect]) -> None:
+        """Connect to the other effects of the scene once they are all built (e.g. bursting ← collisions)."""
+
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
+        """Once per frame before the substeps; add frame-constant forces (N,3, newtons) into `forces`."""
+
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
         """Add this effect's force (N,3, newtons) into `forces` for a substep of length h."""
+
+    def jacobian(self, model: Model, state: State) -> SpringJacobian | None:
+        """The spring Jacobian the implicit integrator needs of a spring-like effect, or None."""
+
+    def relaxation(self) -> Relaxation | None:
+        """The exact velocity relaxation this frame asks the integrator for (air drag), or None."""
+
+    def idle(self, dt: float) -> None:
+        """Advance what lives on without film particles (droplets) over dt; called instead of `frame`."""
+
+    def finish_films(self, model: Model, state: State, films: np.ndarray) -> None:
+        """These films are past their burst deadline and end now (bursting turns what is left into droplets)."""
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
         """Upper bound of the squared angular frequency this effect's stiffness adds (rad^2/s^2)."""
 
     def damping_rate(self, model: Model, state: State) -> float:
         """Largest linear damping rate c (1/s) this effect adds, for h^2 w^2 + 2 h c < 4."""
+
+
+class EffectBase:
+    """Defaults for the optional parts of the protocol: a per-substep force with no per-frame work."""
+
+    name = "effect"
+    per_substep = True
+
+    def rebuild(self, model: Model) -> None:
+        """Nothing depends on topology."""
+
+    def remap(self, old_to_new: np.ndarray) -> None:
+        """No per-particle data of its own."""
+
+    def link(self, effects: Mapping[str, Effect]) -> None:
+        """Needs no other effect."""
+
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
+        """No per-frame work."""
+
+    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+        """No per-substep force."""
+
+    def jacobian(self, model: Model, state: State) -> SpringJacobian | None:
+        return None
+
+    def relaxation(self) -> Relaxation | None:
+        return None
+
+    def idle(self, dt: float) -> None:
+        """Nothing outlives the film."""
+
+    def finish_films(self, model: Model, state: State, films: np.ndarray) -> None:
+        """Nothing of its own to finish."""
+
+    def omega_sq_bound(self, model: Model, state: State) -> float:
+        return 0.0
+
+    def damping_rate(self, model: Model, state: State) -> float:
+        return 0.0
 
 
 def build_effect(name: str, params: Mapping[str, Any], model: Model) -> Effect:

@@ -14,13 +14,15 @@ loses no front. Topology is never compacted here. A film that starts to burst ge
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from bubble_ros.core.droplets import DropletParams, DropletPool, droplets_from_triangles
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.effects.film_kernels import check_range, reject_unknown
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
@@ -221,10 +223,12 @@ def schedule_front(ignite, scheduled, x, ring_ptr, ring_nbr, vt_ptr, vt_tri, tri
     return changed
 
 
-class BurstingEffect:
+class BurstingEffect(EffectBase):
     """Marks bursting particles dead along a timed crack front and spawns droplets; adds no force."""
 
     name = "bursting"
+    ignite_time: np.ndarray       # (N,) s, when each particle burns (inf: not ignited)
+    scheduled: np.ndarray         # (N,) s, front arrival times at live particles beside a crack
 
     def __init__(self, params: Params, model: Model) -> None:
         self.params = params
@@ -263,7 +267,7 @@ class BurstingEffect:
         self._open = (np.diff(model.vt_ptr) < np.diff(model.ring_ptr)) & ~wire
 
     def remap(self, new_index: np.ndarray) -> None:
-        """Old→new particle index of the coming compaction (-1 dropped, as topology.compact returns); call before rebuild."""
+        """Old→new particle index of the coming compaction (-1 dropped, as topology.compact returns); before rebuild."""
         self._pending_remap = np.asarray(new_index, dtype=np.int64)
 
     def ignite(self, indices: np.ndarray, time: float) -> None:
@@ -271,12 +275,23 @@ class BurstingEffect:
         idx = np.asarray(indices, dtype=np.int64)
         self.ignite_time[idx] = np.minimum(self.ignite_time[idx], time)
 
-    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
-        """Ignite thin or collided particles, advance the front to state.time + h, kill ignited, spawn droplets."""
+    per_substep = False
+
+    def link(self, effects: Mapping[str, Any]) -> None:
+        """Collided particles burst: read the collisions effect's burst requests, if it is in the scene."""
+        self.collision_source = effects.get("collisions")
+
+    def idle(self, dt: float) -> None:
+        """No film left: the droplets fly on."""
+        self.droplets.step(dt)
+
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
+        """Once per frame: ignite thin or collided particles, advance the front over [time, time + dt] (arrival
+        times are exact, so the front speed does not depend on dt), kill the ignited, spawn droplets."""
         p = self.params
-        self.droplets.step(h)
+        self.droplets.step(dt)
         t0 = state.time
-        t_end = t0 + h
+        t_end = t0 + dt
         if self._reseed_rims:
             self._reseed_rims = False
             bursting_films = state.film_state == np.uint8(FilmState.BURSTING)
@@ -347,21 +362,6 @@ class BurstingEffect:
             pos, vel, mass = droplets_from_triangles(state.x, state.v, model.mass, model.triangles, model.vt_ptr,
                                                      dead_before, ~state.alive)
             self.droplets.spawn(pos, vel, mass)
-
-    def omega_sq_bound(self, model: Model, state: State) -> float:
-        return 0.0
-
-    def damping_rate(self, model: Model, state: State) -> float:
-        return 0.0
-
-
-def link(effects: Mapping[str, Any]) -> None:
-    """Connect the collisions effect's burst requests to the bursting effect, if both are in the scene."""
-    bursting = effects.get("bursting")
-    collisions = effects.get("collisions")
-    if bursting is not None and collisions is not None:
-        bursting.collision_source = collisions
-
 
 def build(params: dict, model: Model) -> BurstingEffect:
     """Build the bursting effect from scene parameters (see Params)."""

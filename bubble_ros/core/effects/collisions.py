@@ -1,27 +1,46 @@
 """Collisions (paper sec. 8): film/bubble self-collision, wand tips and the ground plane, by penalty forces.
 
-Broad phase is a uniform-grid spatial hash (Teschner et al. 2003) filled by a serial counting sort, instead
-of the paper's BVH: O(N), no tree refit, and the candidate order is fixed, so results are bitwise
-deterministic. From it each particle gathers a Verlet list (CSR) of non-neighbours within contact
-distance + skin over the 27 cells around it; the list is rebuilt only when some particle has moved more
-than skin/2 relative to the mean displacement (a common translation changes no distance), so no contact
-is missed and most substeps only evaluate the list. The penalty acts along the contact normal only,
-with normal damping, so colliding particles slip tangentially (as the paper's collision forces).
-An approach speed above λ_col (m/s; the paper's 1.5–2.0) sets `burst_requests[i]`, which the bursting
-effect reads (see bursting.link). Wand tips collide only with bubbles (an attached film hangs from them).
+Broad phase, once per frame (`frame`): each live particle's motion over the frame is predicted as linear,
+x̂_i(s) = x_i + u_i·s for s in [0, T] (T = the frame; u_i = its mean velocity over the last frame, which
+averages out the film's fast oscillations, or v_i for a kinematic particle or without a last frame), and the
+pairs of non-neighbours whose predicted paths come within reach = contact distance + skin are listed (a
+Verlet list over swept paths, per particle, sorted by j). Particles that move together (the film riding the
+stroke) stay out of each other's list however fast they go, so the list is as short as a static one. A
+uniform-grid spatial hash (Teschner et al. 2003) of the mid-frame positions, filled by a serial counting
+sort, finds the pairs in one pass; no tree, fixed order, bitwise deterministic for any thread count.
+
+Narrow phase, every substep (`apply`): one pass over the particles measures the deviations e_i = x_i − x̂_i
+from the prediction and does the obstacle contacts. An unlisted pair came no closer than reach along the
+prediction, so it can touch only if |e_i − e_j| > skin; when the deviations' spread (bounding-box diagonal,
+then the diameter about its centre) could exceed the skin the list is rebuilt on the spot, so no contact is
+ever missed. The listed pairs closer than the contact distance push (each particle gathers its own). The
+penalty acts along the contact normal only, with normal damping, so colliding particles slip tangentially
+(as the paper's collision forces). An approach speed above λ_col (m/s; the paper's 1.5–2.0) sets
+`burst_requests[i]`, which the bursting effect reads (see bursting.link). Wand tips collide only with bubbles
+(an attached film hangs from them). Without a `frame` call (standalone use) the first apply builds a static
+list (T = 0: a plain Verlet list).
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
 
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.effects.film_kernels import check_range, reject_unknown
 from bubble_ros.core.model import Control, FilmState, Model, State
 
 P1, P2, P3 = 73856093, 19349663, 83492791
+SKIN_FRACTION = 2.0      # skin (allowed spread of deviations from the prediction) / contact distance
+SWEEP_CAP = 2.0          # a particle's predicted half-sweep is capped at SWEEP_CAP × reach (a teleport stays cheap)
+SPEED_LIMIT = 100.0      # m/s: a faster particle (no film moves so) is predicted to stay put
+BUBBLE = np.uint8(FilmState.BUBBLE)
+SLACK = 1.0 + 1e-9       # relative slack of the broad-phase rejections (rounding never drops a pair)
+CELL_LIMIT = 2.0 ** 30   # grid coordinates are clamped here (absurd positions hash, never overflow int32)
 
 
 @dataclass(frozen=True)
@@ -47,96 +66,367 @@ class Params:
 
 
 @njit(cache=True)
-def build_hash(x, alive, cell, table_size, cell_coord, bucket_start, sorted_idx):
-    """Counting sort of live particles into hash buckets of their grid cell (serial, stable, deterministic)."""
+def frame_velocity(x, x_prev, v, inv_mass, dt_prev, out):
+    """The velocity to predict with: a free particle's mean velocity over the last frame (x − x_prev)/dt_prev,
+    which averages out the film's fast oscillations (the instantaneous v overshoots them); a kinematic
+    particle's own v (set for this frame); v where the mean is not finite."""
+    for i in range(x.shape[0]):
+        for k in range(3):
+            out[i, k] = v[i, k]
+        if inv_mass[i] > 0.0:
+            u0 = (x[i, 0] - x_prev[i, 0]) / dt_prev
+            u1 = (x[i, 1] - x_prev[i, 1]) / dt_prev
+            u2 = (x[i, 2] - x_prev[i, 2]) / dt_prev
+            if math.isfinite(u0) and math.isfinite(u1) and math.isfinite(u2):
+                out[i, 0] = u0
+                out[i, 1] = u1
+                out[i, 2] = u2
+
+
+@njit(cache=True, inline="always")
+def _predicted_velocity(v, i, k, speed_limit):
+    """Component k of the velocity particle i is extrapolated with: 0 unless all of v[i] is finite and within
+    ±speed_limit (a teleport is not extrapolated, and cannot drag the reference velocity with it)."""
+    for c in range(3):
+        if not abs(v[i, c]) <= speed_limit:
+            return 0.0
+    return v[i, k]
+
+
+@njit(cache=True)
+def predict(x, v, alive, window, sweep_cap, speed_limit, x_build, v_build, rho, listed):
+    """Record the linear prediction x_build + v_build·s (from the velocities v, which may be v_build itself) of
+    every live finite particle (listed), its half-sweep rho = |v_build − w|·window/2 about the mid-range
+    velocity w (capped at sweep_cap: a fast particle stays cheap), and return the largest.
+
+    A pair's paths then come within reach only if their mid-window positions are within reach plus both
+    half-sweeps; reach plus twice the largest is the grid's cell size."""
     n = x.shape[0]
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for i in range(n):
+        listed[i] = alive[i] and math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
+        if listed[i]:
+            for k in range(3):
+                u = _predicted_velocity(v, i, k, speed_limit)
+                lo[k] = min(lo[k], u)
+                hi[k] = max(hi[k], u)
+    w = np.zeros(3)
+    if lo[0] <= hi[0]:
+        for k in range(3):
+            w[k] = 0.5 * (lo[k] + hi[k])
+    rho_max = 0.0
+    for i in range(n):
+        dx = _predicted_velocity(v, i, 0, speed_limit) - w[0]
+        dy = _predicted_velocity(v, i, 1, speed_limit) - w[1]
+        dz = _predicted_velocity(v, i, 2, speed_limit) - w[2]
+        for k in range(3):
+            x_build[i, k] = x[i, k]
+        r = 0.5 * window * math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not listed[i]:
+            r = 0.0
+            dx = dy = dz = 0.0
+        scale = 1.0
+        if r > sweep_cap:
+            scale = sweep_cap / r
+            r = sweep_cap
+        v_build[i, 0] = w[0] + scale * dx
+        v_build[i, 1] = w[1] + scale * dy
+        v_build[i, 2] = w[2] + scale * dz
+        rho[i] = r
+        rho_max = max(rho_max, r)
+    return rho_max
+
+
+@njit(cache=True, inline="always")
+def _cell(p, cell):
+    """Grid coordinate of one coordinate value (clamped: a far-away particle still gets a cell)."""
+    return int(math.floor(min(max(p / cell, -CELL_LIMIT), CELL_LIMIT)))
+
+
+@njit(cache=True)
+def build_hash(x_build, v_build, rho, listed, half_window, cell, table_size, bucket_start, s_idx, s_pos, s_x, s_v,
+               s_mid, s_rho, s_cell):
+    """Counting sort of the listed particles into hash buckets of the grid cell of their mid-window position
+    (serial, stable, deterministic); the sorted copies s_* make each bucket one contiguous run, s_pos[i] is
+    particle i's place in them (-1: not listed). Returns M, the number sorted."""
+    n = x_build.shape[0]
     bucket = np.empty(n, dtype=np.int64)
+    cells = np.empty((n, 3), dtype=np.int64)
+    mid = np.empty((n, 3))
     bucket_start[:] = 0
     for i in range(n):
-        cx = int(math.floor(x[i, 0] / cell))
-        cy = int(math.floor(x[i, 1] / cell))
-        cz = int(math.floor(x[i, 2] / cell))
-        cell_coord[i, 0] = cx
-        cell_coord[i, 1] = cy
-        cell_coord[i, 2] = cz
-        if alive[i]:
-            b = ((cx * P1) ^ (cy * P2) ^ (cz * P3)) & (table_size - 1)
-            bucket[i] = b
-            bucket_start[b + 1] += 1
-        else:
+        s_pos[i] = -1
+        if not listed[i]:
             bucket[i] = -1
+            continue
+        for k in range(3):
+            mid[i, k] = x_build[i, k] + half_window * v_build[i, k]
+            cells[i, k] = _cell(mid[i, k], cell)
+        b = ((cells[i, 0] * P1) ^ (cells[i, 1] * P2) ^ (cells[i, 2] * P3)) & (table_size - 1)
+        bucket[i] = b
+        bucket_start[b + 1] += 1
     for b in range(table_size):
         bucket_start[b + 1] += bucket_start[b]
     fill = bucket_start[:-1].copy()
     for i in range(n):
         b = bucket[i]
         if b >= 0:
-            sorted_idx[fill[b]] = i
+            a = fill[b]
             fill[b] += 1
+            s_idx[a] = i
+            s_pos[i] = a
+            s_rho[a] = rho[i]
+            for k in range(3):
+                s_x[a, k] = x_build[i, k]
+                s_v[a, k] = v_build[i, k]
+                s_mid[a, k] = mid[i, k]
+                s_cell[a, k] = cells[i, k]
+    return bucket_start[table_size]
+
+
+@njit(cache=True, inline="always")
+def _swept_close(s_x, s_v, s_mid, s_rho, a, b, window, reach):
+    """Whether the predicted paths of sorted particles a and b come within reach over [0, window]."""
+    mx = s_mid[a, 0] - s_mid[b, 0]               # cheap reject: mid-window distance beyond reach + half-sweeps
+    my = s_mid[a, 1] - s_mid[b, 1]
+    mz = s_mid[a, 2] - s_mid[b, 2]
+    bound = (reach + s_rho[a] + s_rho[b]) * SLACK
+    if mx * mx + my * my + mz * mz >= bound * bound:
+        return False
+    rx = s_x[a, 0] - s_x[b, 0]
+    ry = s_x[a, 1] - s_x[b, 1]
+    rz = s_x[a, 2] - s_x[b, 2]
+    ux = s_v[a, 0] - s_v[b, 0]
+    uy = s_v[a, 1] - s_v[b, 1]
+    uz = s_v[a, 2] - s_v[b, 2]
+    if rx * rx + ry * ry + rz * rz < reach * reach:          # already within reach at the start
+        return True
+    uu = ux * ux + uy * uy + uz * uz
+    t = 0.0
+    if uu > 0.0:
+        t = min(max(-(rx * ux + ry * uy + rz * uz) / uu, 0.0), window)
+    dx = rx + t * ux
+    dy = ry + t * uy
+    dz = rz + t * uz
+    return dx * dx + dy * dy + dz * dz < reach * reach
 
 
 @njit(cache=True)
-def candidate_pairs(x, alive, ring_ptr, ring_nbr, cell_coord, bucket_start, sorted_idx, table_size, reach,
-                    count_only, cand_ptr, cand):
-    """Per particle, the live non-neighbours within `reach` from the 27 cells around it (CSR).
-
-    With count_only the counts go to cand_ptr[i + 1] (prefix-summed by the caller); else cand is filled.
-    Each i writes only its own slots (a prange-able gather; serial here: faster on this shared 2-core box).
-    """
-    n = x.shape[0]
-    for i in range(n):
-        c = 0
-        start = 0 if count_only else cand_ptr[i]
-        if alive[i]:
-            for ox in range(-1, 2):
-                for oy in range(-1, 2):
-                    for oz in range(-1, 2):
-                        cx = cell_coord[i, 0] + ox
-                        cy = cell_coord[i, 1] + oy
-                        cz = cell_coord[i, 2] + oz
-                        b = ((cx * P1) ^ (cy * P2) ^ (cz * P3)) & (table_size - 1)
-                        for s in range(bucket_start[b], bucket_start[b + 1]):
-                            j = sorted_idx[s]
-                            if j == i or cell_coord[j, 0] != cx or cell_coord[j, 1] != cy or cell_coord[j, 2] != cz:
-                                continue
-                            dx = x[i, 0] - x[j, 0]
-                            dy = x[i, 1] - x[j, 1]
-                            dz = x[i, 2] - x[j, 2]
-                            if dx * dx + dy * dy + dz * dz >= reach * reach:
-                                continue
-                            neighbour = False
-                            for k in range(ring_ptr[i], ring_ptr[i + 1]):
-                                if ring_nbr[k] == j:
-                                    neighbour = True
-                                    break
-                            if neighbour:
-                                continue
-                            if not count_only:
-                                cand[start + c] = j
-                            c += 1
-        if count_only:
-            cand_ptr[i + 1] = c
+def candidate_pairs(s_idx, s_pos, s_x, s_v, s_mid, s_rho, s_cell, bucket_start, table_size, cell, rho_max, window,
+                    reach, ring_ptr, ring_nbr, pair_i, pair_j):
+    """One pass over the sorted particles: each unordered pair of listed non-neighbours whose predicted paths
+    come within reach, found once from the half shell of 13 neighbour cells plus its own cell (a neighbour
+    cell farther from the particle than its largest possible partner distance is skipped). Returns the number
+    of pairs, or -1 when pair_i/pair_j are too small (the caller grows them and calls again)."""
+    cap = pair_i.shape[0]
+    total = 0
+    gap = np.zeros((3, 3))                       # per axis: squared distance to the cell below / own / above
+    for i in range(s_pos.shape[0]):             # in particle order: mesh neighbours share their cells' data
+        a = s_pos[i]
+        if a < 0:
+            continue
+        r_far = (reach + s_rho[a] + rho_max) * SLACK
+        for k in range(3):
+            lo = s_mid[a, k] - s_cell[a, k] * cell
+            hi = (s_cell[a, k] + 1) * cell - s_mid[a, k]
+            ok = lo >= 0.0 and hi >= 0.0 and lo <= cell and hi <= cell     # else a clamped cell: no skipping
+            gap[k, 0] = lo * lo if ok else 0.0
+            gap[k, 1] = 0.0
+            gap[k, 2] = hi * hi if ok else 0.0
+        for q in range(13, 27):                  # offsets (q//9-1, q//3%3-1, q%3-1): own cell, then the 13 above
+            ox = q // 9 - 1
+            oy = (q // 3) % 3 - 1
+            oz = q % 3 - 1
+            if gap[0, ox + 1] + gap[1, oy + 1] + gap[2, oz + 1] >= r_far * r_far:
+                continue
+            cx = s_cell[a, 0] + ox
+            cy = s_cell[a, 1] + oy
+            cz = s_cell[a, 2] + oz
+            bk = ((cx * P1) ^ (cy * P2) ^ (cz * P3)) & (table_size - 1)
+            first = a + 1 if q == 13 else bucket_start[bk]
+            for b in range(first, bucket_start[bk + 1]):
+                if s_cell[b, 0] != cx or s_cell[b, 1] != cy or s_cell[b, 2] != cz:
+                    continue
+                if not _swept_close(s_x, s_v, s_mid, s_rho, a, b, window, reach):
+                    continue
+                j = s_idx[b]
+                neighbour = False
+                for k in range(ring_ptr[i], ring_ptr[i + 1]):
+                    if ring_nbr[k] == j:
+                        neighbour = True
+                        break
+                if neighbour:
+                    continue
+                if total >= cap:
+                    return -1
+                pair_i[total] = i
+                pair_j[total] = j
+                total += 1
+    return total
 
 
 @njit(cache=True)
-def self_contacts(x, v, mass, alive, cand_ptr, cand, d_contact, omega_sq, damping, forces, impact, contacts):
-    """Per particle: penalty + normal damping from every live candidate closer than d_contact (gather)."""
+def pairs_to_lists(pair_i, pair_j, n_pairs, degree, active, seg, cand):
+    """Both directions of every pair as per-particle lists sorted by j (so the force sum order is canonical):
+    the particles with any (active, ascending), their segments seg[a]..seg[a + 1] of cand. Returns the count."""
+    degree[:] = 0
+    for p in range(n_pairs):
+        degree[pair_i[p]] += 1
+        degree[pair_j[p]] += 1
+    n_active = 0
+    seg[0] = 0
+    for i in range(degree.shape[0]):
+        if degree[i]:
+            active[n_active] = i
+            seg[n_active + 1] = seg[n_active] + degree[i]
+            degree[i] = seg[n_active]            # now the fill position of i
+            n_active += 1
+    for p in range(n_pairs):
+        i = pair_i[p]
+        j = pair_j[p]
+        cand[degree[i]] = j
+        degree[i] += 1
+        cand[degree[j]] = i
+        degree[j] += 1
+    for a in range(n_active):
+        for q in range(seg[a] + 1, seg[a + 1]):
+            j = cand[q]
+            r = q - 1
+            while r >= seg[a] and cand[r] > j:
+                cand[r + 1] = cand[r]
+                r -= 1
+            cand[r + 1] = j
+    return n_active
+
+
+@njit(cache=True, inline="always")
+def _tip_push(x, v, mass, i, c, cv, r, omega_sq, damping, forces, impact):
+    """Penalty of the wand sphere (centre c, velocity cv, radius r) on particle i, normal only."""
+    dx = x[i, 0] - c[0]
+    dy = x[i, 1] - c[1]
+    dz = x[i, 2] - c[2]
+    d2 = dx * dx + dy * dy + dz * dz
+    if not d2 < r * r or d2 == 0.0:
+        return
+    d = math.sqrt(d2)
+    ux = dx / d
+    uy = dy / d
+    uz = dz / d
+    vn = (v[i, 0] - cv[0]) * ux + (v[i, 1] - cv[1]) * uy + (v[i, 2] - cv[2]) * uz
+    push = mass[i] * (omega_sq * (r - d) - damping * vn)
+    forces[i, 0] += push * ux
+    forces[i, 1] += push * uy
+    forces[i, 2] += push * uz
+    if -vn > impact[i]:
+        impact[i] = -vn
+
+
+@njit(cache=True)
+def substep_scan(x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check, film_of_vertex, film_state,
+                 bubble, left, left_v, left_r, right, right_v, right_r, ground_on, ground_z, omega_sq, damping,
+                 lambda_col, forces, impact, burst, touched, box):
+    """One pass per substep: resets impact (only where the last apply set it: touched[1:touched[0]+1]), adds
+    the obstacle contacts (wand spheres of radius > 0 touch bubbles only, the ground plane z = ground_z
+    everything free), and with check returns the squared diagonal of the bounding box (out: box = lo, hi) of
+    the deviations x − (x_build + v_build·s); inf when a live particle is missing from the list."""
+    for t in range(1, touched[0] + 1):
+        impact[touched[t]] = 0.0
+        burst[touched[t]] = False
+    touched[0] = 0
+    tips = False
+    if left_r > 0.0 or right_r > 0.0:
+        for k in range(film_state.shape[0]):
+            tips = tips or film_state[k] == bubble
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    stale = False
     for i in range(x.shape[0]):
-        contacts[i] = 0
+        if not alive[i]:
+            continue
+        if check:
+            if listed[i]:
+                e0 = x[i, 0] - x_build[i, 0] - s * v_build[i, 0]
+                e1 = x[i, 1] - x_build[i, 1] - s * v_build[i, 1]
+                e2 = x[i, 2] - x_build[i, 2] - s * v_build[i, 2]
+                lo0 = min(lo0, e0)
+                hi0 = max(hi0, e0)
+                lo1 = min(lo1, e1)
+                hi1 = max(hi1, e1)
+                lo2 = min(lo2, e2)
+                hi2 = max(hi2, e2)
+            elif math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2]):
+                stale = True
+        if not inv_mass[i] > 0.0:
+            continue
+        if tips and film_state[film_of_vertex[i]] == bubble:
+            if left_r > 0.0:
+                _tip_push(x, v, mass, i, left, left_v, left_r, omega_sq, damping, forces, impact)
+            if right_r > 0.0:
+                _tip_push(x, v, mass, i, right, right_v, right_r, omega_sq, damping, forces, impact)
+        if ground_on and x[i, 2] < ground_z:
+            vn = v[i, 2]
+            forces[i, 2] += mass[i] * (omega_sq * (ground_z - x[i, 2]) - damping * vn)
+            if -vn > impact[i]:
+                impact[i] = -vn
+        if impact[i] > 0.0:
+            touched[0] += 1
+            touched[touched[0]] = i
+            burst[i] = impact[i] > lambda_col
+    box[0] = lo0
+    box[1] = lo1
+    box[2] = lo2
+    box[3] = hi0
+    box[4] = hi1
+    box[5] = hi2
+    if stale:
+        return np.inf
+    if not check or lo0 > hi0:
+        return 0.0
+    return (hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2
+
+
+@njit(cache=True)
+def deviation_diameter_sq(x, alive, x_build, v_build, listed, s, box):
+    """(2·max_i |e_i − c|)² with c the centre of the deviations' bounding box: a bound on every |e_i − e_j|
+    tighter than the box diagonal, for when that diagonal alone exceeds the skin."""
+    c0 = 0.5 * (box[0] + box[3])
+    c1 = 0.5 * (box[1] + box[4])
+    c2 = 0.5 * (box[2] + box[5])
+    worst = 0.0
+    for i in range(x.shape[0]):
+        if alive[i] and listed[i]:
+            e0 = x[i, 0] - x_build[i, 0] - s * v_build[i, 0] - c0
+            e1 = x[i, 1] - x_build[i, 1] - s * v_build[i, 1] - c1
+            e2 = x[i, 2] - x_build[i, 2] - s * v_build[i, 2] - c2
+            worst = max(worst, e0 * e0 + e1 * e1 + e2 * e2)
+    return 4.0 * worst
+
+
+@njit(cache=True)
+def self_contacts(x, v, mass, alive, active, n_active, seg, cand, d_contact, omega_sq, damping, lambda_col,
+                  forces, impact, burst, touched):
+    """Per active particle: penalty + normal damping from every live candidate closer than d_contact (gather);
+    records newly hit particles in touched (see substep_scan); returns the most contacts of one particle."""
+    most = 0
+    for a in range(n_active):
+        i = active[a]
         if not alive[i]:
             continue
         fx = 0.0
         fy = 0.0
         fz = 0.0
-        for s in range(cand_ptr[i], cand_ptr[i + 1]):
-            j = cand[s]
+        contacts = 0
+        hit_before = impact[i] > 0.0
+        for q in range(seg[a], seg[a + 1]):
+            j = cand[q]
             if not alive[j]:
                 continue
             dx = x[i, 0] - x[j, 0]
             dy = x[i, 1] - x[j, 1]
             dz = x[i, 2] - x[j, 2]
             d2 = dx * dx + dy * dy + dz * dz
-            if d2 >= d_contact * d_contact or d2 == 0.0:
+            if not d2 < d_contact * d_contact or d2 == 0.0:      # (a non-finite position never pushes)
                 continue
             msum = mass[i] + mass[j]
             if msum <= 0.0:
@@ -151,49 +441,22 @@ def self_contacts(x, v, mass, alive, cand_ptr, cand, d_contact, omega_sq, dampin
             fx += push * ux
             fy += push * uy
             fz += push * uz
-            contacts[i] += 1
+            contacts += 1
             if -vn > impact[i]:
                 impact[i] = -vn
-        forces[i, 0] += fx
-        forces[i, 1] += fy
-        forces[i, 2] += fz
+        if contacts:
+            forces[i, 0] += fx
+            forces[i, 1] += fy
+            forces[i, 2] += fz
+            burst[i] = impact[i] > lambda_col
+            if impact[i] > 0.0 and not hit_before:
+                touched[0] += 1
+                touched[touched[0]] = i
+        most = max(most, contacts)
+    return most
 
 
-@njit(cache=True)
-def obstacle_contacts(x, v, mass, alive, free, centers, center_v, radii, ground_on, ground_z, omega_sq, damping,
-                      forces, impact):
-    """Penalty against spheres (wand tips, radius > 0) and the ground plane z = ground_z, normal only."""
-    for i in range(x.shape[0]):
-        if not (alive[i] and free[i]):
-            continue
-        for c in range(centers.shape[0]):
-            r = radii[c]
-            if r <= 0.0:
-                continue
-            dx = x[i, 0] - centers[c, 0]
-            dy = x[i, 1] - centers[c, 1]
-            dz = x[i, 2] - centers[c, 2]
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if d >= r or d == 0.0:
-                continue
-            ux = dx / d
-            uy = dy / d
-            uz = dz / d
-            vn = (v[i, 0] - center_v[c, 0]) * ux + (v[i, 1] - center_v[c, 1]) * uy + (v[i, 2] - center_v[c, 2]) * uz
-            push = mass[i] * (omega_sq * (r - d) - damping * vn)
-            forces[i, 0] += push * ux
-            forces[i, 1] += push * uy
-            forces[i, 2] += push * uz
-            if -vn > impact[i]:
-                impact[i] = -vn
-        if ground_on and x[i, 2] < ground_z:
-            vn = v[i, 2]
-            forces[i, 2] += mass[i] * (omega_sq * (ground_z - x[i, 2]) - damping * vn)
-            if -vn > impact[i]:
-                impact[i] = -vn
-
-
-class CollisionsEffect:
+class CollisionsEffect(EffectBase):
     """Penalty contacts; `impact` (m/s) and `burst_requests` (impact > λ_col) per particle after each apply."""
 
     name = "collisions"
@@ -201,70 +464,146 @@ class CollisionsEffect:
     def __init__(self, params: Params, model: Model) -> None:
         self.params = params
         self.max_contacts = 1
+        self.list_builds = 0
         self.rebuild(model)
 
+    # workspace only `_build` reads, rebuilt by every build: a deep copy (the simulator's guard checkpoint,
+    # every frame) shares it instead of copying ~1 MB per frame
+    _SCRATCH = frozenset({"_bucket_start", "_s_idx", "_s_pos", "_s_x", "_s_v", "_s_mid", "_s_rho", "_s_cell", "_rho",
+                          "_pair_i", "_pair_j", "_degree"})
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> CollisionsEffect:
+        twin = object.__new__(type(self))
+        memo[id(self)] = twin
+        for key, value in self.__dict__.items():
+            twin.__dict__[key] = value if key in self._SCRATCH else copy.deepcopy(value, memo)
+        return twin
+
     def rebuild(self, model: Model) -> None:
+        """Size the workspace for the model's particles; the candidate list is rebuilt at the next use."""
         n = model.n_particles
         mean_rest = float(model.rest_length.mean()) if model.rest_length.size else 0.01
         self.contact_distance = self.params.contact_fraction * mean_rest
-        self.skin = self.contact_distance            # Verlet-list margin
-        self._table = 1 << max(4, int(math.ceil(math.log2(max(2 * n, 2)))))
-        self._cell_coord = np.zeros((n, 3), dtype=np.int64)
-        self._bucket_start = np.zeros(self._table + 1, dtype=np.int64)
-        self._sorted = np.zeros(n, dtype=np.int64)
-        self._contacts = np.zeros(n, dtype=np.int64)
+        self.skin = SKIN_FRACTION * self.contact_distance    # allowed spread of deviations from the prediction
+        # a cell holds >= 2 particles of a film (its size is >= 1.5 rest lengths): n buckets, half full at most
+        self._table = 1 << max(4, int(math.ceil(math.log2(max(n, 2)))))
+        self._bucket_start = np.zeros(self._table + 1, dtype=np.int32)
+        self._s_idx = np.zeros(n, dtype=np.int64)            # the listed particles in hash order, and their
+        self._s_pos = np.zeros(n, dtype=np.int64)
+        self._s_x = np.zeros((n, 3))                         # predictions and cells (contiguous per bucket)
+        self._s_v = np.zeros((n, 3))
+        self._s_mid = np.zeros((n, 3))
+        self._s_rho = np.zeros(n)
+        self._rho = np.zeros(n)
+        self._s_cell = np.zeros((n, 3), dtype=np.int32)
+        self._pair_i = np.zeros(max(n // 4, 16), dtype=np.int64)
+        self._pair_j = np.zeros_like(self._pair_i)
+        self._n_pairs = 0
+        self._degree = np.zeros(n, dtype=np.int64)
+        self._active = np.zeros(n, dtype=np.int64)           # particles with candidates, their segments of cand
+        self._seg = np.zeros(n + 1, dtype=np.int64)
+        self._cand = np.zeros(2 * self._pair_i.shape[0], dtype=np.int64)
+        self._n_active = 0
+        self._x_build = np.zeros((n, 3))
+        self._v_build = np.zeros((n, 3))
+        self._listed = np.zeros(n, dtype=bool)
+        self._x_frame = np.full((n, 3), np.nan)    # positions at the last `frame` (no mean velocity before one)
+        self._box = np.zeros(6)
         self.impact = np.zeros(n)
         self.burst_requests = np.zeros(n, dtype=bool)
-        self._free = model.inv_mass > 0.0
-        self._cand_ptr = np.zeros(n + 1, dtype=np.int64)
-        self._cand = np.zeros(0, dtype=np.int64)
-        self._x_at_build = np.full((n, 3), np.inf)
-        self.list_builds = 0
+        self._touched = np.zeros(n + 1, dtype=np.int64)     # [count, particles whose impact is set]
+        self._built = False          # no list yet: the first apply builds one (standalone use needs no frame)
+        self._window = 0.0           # prediction window of the list (film seconds)
+        self._since_build = 0.0      # film time the substeps advanced since the list was built
+        self._frame_dt = 0.0         # the frame length given to `frame` (0 without one: a static prediction)
+        self._since_frame = 0.0
 
-    def _refresh_candidates(self, model: Model, state: State) -> None:
-        """Rebuild the Verlet list when a particle moved more than skin/2 relative to the mean motion since the last build."""
-        # pair distances ignore a common translation, so measure motion relative to the mean displacement
-        moved = state.x - self._x_at_build
-        if np.all(np.isfinite(moved)):
-            moved -= moved.mean(axis=0)
-            if np.einsum("ij,ij->i", moved, moved).max(initial=0.0) <= (0.5 * self.skin) ** 2:
-                return
+    @property
+    def candidates(self) -> int:
+        """Unordered pairs in the current candidate list."""
+        return self._n_pairs if self._built else 0
+
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
+        """Once per frame, before the substeps: build the candidate list over the frame's predicted motion
+        (`forces`, the frame-constant forces, are not touched)."""
+        frame_dt = float(dt)
+        last_dt = self._since_frame
+        self._frame_dt = frame_dt if math.isfinite(frame_dt) and frame_dt > 0.0 else 0.0
+        self._since_frame = 0.0
+        if not (self.params.self_collision and self.contact_distance > 0.0):
+            return
+        if last_dt > 0.0:
+            frame_velocity(state.x, self._x_frame, state.v, model.inv_mass, last_dt, self._v_build)
+            self._build(model, state, self._frame_dt, self._v_build)
+        else:
+            self._build(model, state, self._frame_dt, state.v)
+        self._x_frame[:] = state.x
+
+    def _build(self, model: Model, state: State, window: float, velocity: np.ndarray) -> None:
+        """Predict every particle's path over `window` at `velocity` and list the pairs whose paths come
+        within reach."""
         reach = self.contact_distance + self.skin
-        build_hash(state.x, state.alive, reach, self._table, self._cell_coord, self._bucket_start, self._sorted)
-        args = (state.x, state.alive, model.ring_ptr, model.ring_nbr, self._cell_coord, self._bucket_start,
-                self._sorted, self._table, reach)
-        candidate_pairs(*args, True, self._cand_ptr, self._cand)
-        self._cand_ptr[0] = 0
-        np.cumsum(self._cand_ptr, out=self._cand_ptr)
-        self._cand = np.empty(int(self._cand_ptr[-1]), dtype=np.int64)
-        candidate_pairs(*args, False, self._cand_ptr, self._cand)
-        self._x_at_build[:] = state.x
+        half_sweep = predict(state.x, velocity, state.alive, window, SWEEP_CAP * reach, SPEED_LIMIT, self._x_build,
+                             self._v_build, self._rho, self._listed)
+        cell = (reach + 2.0 * half_sweep) * SLACK
+        build_hash(self._x_build, self._v_build, self._rho, self._listed, 0.5 * window, cell, self._table,
+                   self._bucket_start, self._s_idx, self._s_pos, self._s_x, self._s_v, self._s_mid, self._s_rho,
+                   self._s_cell)
+        while True:
+            n_pairs = candidate_pairs(self._s_idx, self._s_pos, self._s_x, self._s_v, self._s_mid, self._s_rho,
+                                      self._s_cell, self._bucket_start, self._table, cell, half_sweep, window, reach,
+                                      model.ring_ptr, model.ring_nbr, self._pair_i, self._pair_j)
+            if n_pairs >= 0:
+                break
+            self._pair_i = np.zeros(2 * self._pair_i.shape[0], dtype=np.int64)
+            self._pair_j = np.zeros_like(self._pair_i)
+        if self._cand.shape[0] < 2 * n_pairs:
+            self._cand = np.zeros(2 * self._pair_i.shape[0], dtype=np.int64)
+        self._n_pairs = int(n_pairs)
+        self._n_active = int(pairs_to_lists(self._pair_i, self._pair_j, n_pairs, self._degree, self._active,
+                                            self._seg, self._cand))
+        self._window = window
+        self._since_build = 0.0
+        self._built = True
         self.list_builds += 1
 
+    def _list_valid(self, state: State, spread_sq: float, s: float) -> bool:
+        """Whether no two deviations from the prediction can differ by more than the skin (so no contact
+        outside the list): the bounding-box diagonal first, the tighter diameter about its centre if needed."""
+        skin_sq = self.skin * self.skin
+        if spread_sq <= skin_sq:
+            return True
+        if not math.isfinite(spread_sq):
+            return False
+        return bool(deviation_diameter_sq(state.x, state.alive, self._x_build, self._v_build, self._listed, s,
+                                          self._box) <= skin_sq)
+
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
-        """Add contact forces and flag particles hit faster than λ_col."""
+        """Add contact forces and flag particles hit faster than λ_col (rebuilds the list if it could miss one)."""
         p = self.params
         w2 = p.contact_omega ** 2
         damping = 2.0 * p.damping_ratio * p.contact_omega
-        self.impact[:] = 0.0
-        if p.self_collision and self.contact_distance > 0.0:
-            self._refresh_candidates(model, state)
-            self_contacts(state.x, state.v, model.mass, state.alive, self._cand_ptr, self._cand,
-                          self.contact_distance, w2, damping, forces, self.impact, self._contacts)
-            self.max_contacts = max(1, int(self._contacts.max(initial=0)))
-        bubble = state.film_state == np.uint8(FilmState.BUBBLE)
-        radius = p.wand_radius
-        centers = np.array([control.left, control.right], dtype=np.float64)
-        center_v = np.array([control.left_velocity, control.right_velocity], dtype=np.float64)
-        radii = np.array([radius if control.left_tracked else 0.0, radius if control.right_tracked else 0.0])
-        on_bubble = self._free & bubble[model.film_of_vertex]
-        if radius > 0.0 and on_bubble.any():
-            obstacle_contacts(state.x, state.v, model.mass, state.alive, on_bubble, centers, center_v, radii,
-                              False, p.ground_z, w2, damping, forces, self.impact)
-        if p.ground:
-            obstacle_contacts(state.x, state.v, model.mass, state.alive, self._free, centers, center_v,
-                              np.zeros(2), True, p.ground_z, w2, damping, forces, self.impact)
-        np.greater(self.impact, p.lambda_col, out=self.burst_requests)
+        self_on = p.self_collision and self.contact_distance > 0.0
+        c = control
+        left_r = p.wand_radius if c.left_tracked else 0.0
+        right_r = p.wand_radius if c.right_tracked else 0.0
+        s = min(self._since_build, self._window)
+        spread_sq = substep_scan(state.x, state.v, model.mass, model.inv_mass, state.alive, self._x_build,
+                                 self._v_build, self._listed, s, self_on and self._built, model.film_of_vertex,
+                                 state.film_state, BUBBLE, _vec(c.left), _vec(c.left_velocity), left_r,
+                                 _vec(c.right), _vec(c.right_velocity), right_r, p.ground, p.ground_z, w2, damping,
+                                 p.lambda_col, forces, self.impact, self.burst_requests, self._touched, self._box)
+        if self_on:
+            if not self._built or not self._list_valid(state, spread_sq, s):
+                self._build(model, state, max(self._frame_dt - self._since_frame, 0.0), state.v)
+            most = 0
+            if self._n_active:
+                most = self_contacts(state.x, state.v, model.mass, state.alive, self._active, self._n_active,
+                                     self._seg, self._cand, self.contact_distance, w2, damping, p.lambda_col,
+                                     forces, self.impact, self.burst_requests, self._touched)
+            self.max_contacts = max(1, int(most))
+        self._since_build += h
+        self._since_frame += h
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
         """Gershgorin: each pair adds ≤ 2ω²·m_j/(m_i+m_j) < 2ω² per side; obstacles add ω²; all times
@@ -274,6 +613,11 @@ class CollisionsEffect:
     def damping_rate(self, model: Model, state: State) -> float:
         c = 2.0 * self.params.damping_ratio * self.params.contact_omega
         return c * (2.0 * self.max_contacts + 1.0) * inertia_ratio(model)
+
+
+def _vec(a: np.ndarray) -> np.ndarray:
+    """A control vector as the float64 array the kernels take (no copy when it already is one)."""
+    return np.asarray(a, dtype=np.float64)
 
 
 def inertia_ratio(model: Model) -> float:

@@ -1,4 +1,4 @@
-"""Position-dependent draining (paper Eq. 14–15): each particle passes water to its one-ring neighbour most aligned with gravity.
+"""Position-dependent draining (paper Eq. 14–15): each particle passes water to its most gravity-aligned neighbour.
 
 Two laws (`DrainageLaw`):
 - PAPER: Eq. 15, e_j += d_dir/Sticky per frame (0.02 s) in paper thickness units, mapped to nanometres
@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.effects.film_kernels import check_range, parse_enum, reject_unknown, vertex_area_vectors
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, Model, State
@@ -55,7 +56,8 @@ class Params:
 @njit(cache=True)
 def choose_outflow(x, water, thickness, ring_ptr, ring_nbr, alive, g, law_lubrication, paper_rate, lub_coeff,
                    h, target, out):
-    """Per vertex: target = most gravity-aligned live neighbour (Eq. 14, lowest index on ties, -1 if none), out = volume sent."""
+    """Per vertex: target = most gravity-aligned live neighbour (Eq. 14, lowest index on ties, -1 if none), out = volume
+    sent."""
     gn = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
     for i in range(x.shape[0]):
         target[i] = -1
@@ -105,7 +107,7 @@ def gather_water(water, thickness, ring_ptr, ring_nbr, target, out, new_water, n
             new_thickness[j] = thickness[j]
 
 
-class DrainageEffect:
+class DrainageEffect(EffectBase):
     """Moves water downhill along the mesh each substep; adds no force."""
 
     name = "drainage"
@@ -124,10 +126,12 @@ class DrainageEffect:
         self._area_vec = np.empty((n, 3))
         self._area = np.empty(n)
 
-    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+    per_substep = False
+
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """Drain the water of the time accumulated since the last pass once it reaches `interval` (in place)."""
         p = self.params
-        self._clock += h
+        self._clock += dt
         if self._clock < p.interval * (1.0 - 1e-9):
             return
         h, self._clock = self._clock, 0.0
@@ -146,13 +150,6 @@ class DrainageEffect:
                                 self._area_vec, self._area)
             ok = received & (self._area > 0.0)
             state.thickness[ok] = state.water[ok] / self._area[ok]
-
-    def omega_sq_bound(self, model: Model, state: State) -> float:
-        return 0.0
-
-    def damping_rate(self, model: Model, state: State) -> float:
-        return 0.0
-
 
 def build(params: dict, model: Model) -> DrainageEffect:
     """Build the drainage effect from scene parameters (see Params)."""

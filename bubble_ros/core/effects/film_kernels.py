@@ -6,7 +6,9 @@ Every kernel is a per-vertex gather over the vertex→triangle CSR and skips dea
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from collections.abc import Mapping
+from enum import Enum
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -16,7 +18,7 @@ from bubble_ros.core.errors import FilmError
 
 @njit(cache=True)
 def vertex_area_vectors(x, triangles, vt_ptr, vt_tri, alive, area_vec, area):
-    """area_vec_i = (1/3) Σ_t A_t n_t over live incident triangles (= ∂V/∂x_i on a closed mesh); area_i = Σ_t A_t / 3."""
+    """area_vec_i = (1/3) Σ_t A_t n_t over live incident triangles (= ∂V/∂x_i on a closed mesh); area_i = Σ_t A_t/3."""
     n = x.shape[0]
     for i in range(n):
         ax = 0.0
@@ -82,7 +84,7 @@ def reject_unknown(effect: str, params: Mapping[str, Any], known: set[str]) -> N
         raise FilmError(f"{effect}: unknown parameter(s) {unknown}; known: {sorted(known)}")
 
 
-def parse_enum(field_name: str, value: Any, enum_type: type) -> Any:
+def parse_enum(field_name: str, value: Any, enum_type: type[Enum]) -> Any:
     """Accept an enum member or its name (case-insensitive, as written in YAML)."""
     if isinstance(value, enum_type):
         return value

@@ -1,12 +1,14 @@
 """Gravity (external force of paper Eq. 2): f_i += m_i g on every free particle."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numba import njit
 
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.model import Control, Model, State
 from bubble_ros.core.params import from_mapping, ranged
 
@@ -28,26 +30,19 @@ def gravity_forces(mass: np.ndarray, inv_mass: np.ndarray, g: np.ndarray, f: np.
             f[i, 2] += mass[i] * g[2]
 
 
-class Gravity:
-    """Uniform gravity; adds no stiffness and no damping to the step bound."""
+class Gravity(EffectBase):
+    """Uniform gravity, a frame-constant force; adds no stiffness and no damping to the step bound."""
 
     name = "gravity"
+    per_substep = False
 
     def __init__(self, params: Params) -> None:
         self.params = params
         self.g = np.array(params.g, dtype=np.float64)
 
-    def rebuild(self, model: Model) -> None:
-        """Nothing depends on topology."""
-
-    def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
+        """m g into the frame's constant forces (every substep carries them)."""
         gravity_forces(model.mass, model.inv_mass, self.g, forces)
-
-    def omega_sq_bound(self, model: Model, state: State) -> float:
-        return 0.0
-
-    def damping_rate(self, model: Model, state: State) -> float:
-        return 0.0
 
 
 def build(params: Mapping[str, Any], model: Model) -> Gravity:

@@ -8,13 +8,15 @@ e = 1 um, E = 0.068 N/m (Marangoni) / 0.061 N/m (Gibbs), the size of the real fi
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from enum import Enum
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
 
+from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.integrate import SpringJacobian
 from bubble_ros.core.model import Control, Model, State
@@ -176,20 +178,43 @@ def film_spring_forces(x, v, ring_ptr, ring_nbr, ring_rest, thickness, film_age,
 
 @njit(cache=True, parallel=True)
 def spring_omega_sq(x, ring_ptr, ring_nbr, ring_rest, E, inv_mass):  # pragma: no cover - numba
-    """Gershgorin bound max_i 2 inv_m_i Σ_j E_i max(1, |l−l0|/l) (axial and geometric, capped)."""
+    """Block-Gershgorin bound max_i inv_m_i (λ_max(K_ii) + Σ_j ‖K_ij‖) of the spring stiffness.
+
+    K_ij = −E_i (u uᵀ + g (I − u uᵀ)) per spring (axial and geometric, g = (l − l0)/l capped), ‖K_ij‖ =
+    E_i max(1, |g|), and K_ii = −Σ_j K_ij, whose largest eigenvalue is bounded by its largest absolute row sum
+    instead of by Σ_j ‖K_ij‖: a flat valence-6 star gives 3–4E + 6E instead of 12E (Feingold–Varga)."""
     n = x.shape[0]
     row = np.zeros(n)
     for i in prange(n):
-        s = 0.0
+        off = 0.0
+        a00 = 0.0
+        a01 = 0.0
+        a02 = 0.0
+        a11 = 0.0
+        a12 = 0.0
+        a22 = 0.0
         for p in range(ring_ptr[i], ring_ptr[i + 1]):
             j = ring_nbr[p]
             dx = x[j, 0] - x[i, 0]
             dy = x[j, 1] - x[i, 1]
             dz = x[j, 2] - x[i, 2]
             length = np.sqrt(dx * dx + dy * dy + dz * dz)
-            geometric = min(abs(length - ring_rest[p]) / max(length, 1e-300), MAX_GEOMETRIC)
-            s += E[i] * max(1.0, geometric)
-        row[i] = 2.0 * inv_mass[i] * s
+            inv = 1.0 / max(length, 1e-300)
+            g = min(max((length - ring_rest[p]) * inv, -MAX_GEOMETRIC), MAX_GEOMETRIC)    # signed: the exact block
+            off += max(1.0, abs(g))
+            ux = dx * inv                    # a collapsed spring has u = 0: its block is g I, g capped
+            uy = dy * inv
+            uz = dz * inv
+            c = 1.0 - g                      # block = g I + (1 − g) u uᵀ
+            a00 += g + c * ux * ux
+            a01 += c * ux * uy
+            a02 += c * ux * uz
+            a11 += g + c * uy * uy
+            a12 += c * uy * uz
+            a22 += g + c * uz * uz
+        # λ_max(K_ii) ≤ the block's largest absolute row sum (Gershgorin inside the 3×3 block: no trigonometry)
+        diag = max(abs(a00) + abs(a01) + abs(a02), abs(a01) + abs(a11) + abs(a12), abs(a02) + abs(a12) + abs(a22))
+        row[i] = inv_mass[i] * E[i] * (min(diag, off) + off)
     return row.max() if n > 0 else 0.0
 
 
@@ -212,7 +237,7 @@ def symmetric_ring_stiffness(ring_ptr, ring_nbr, E):  # pragma: no cover - numba
     return k
 
 
-class SurfaceTension:
+class SurfaceTension(EffectBase):
     """The paper's spring surface tension with Marangoni/Gibbs elasticity and spring damping."""
 
     name = "surface_tension"
