@@ -271,8 +271,9 @@ def _plot(summary: Mapping[str, tuple[float, ...]], default_label: str, path: Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     colours = {"raw": "black", "bspline": "tab:red", "one_euro": "tab:blue", "holt": "tab:green"}
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 6), gridspec_kw={"width_ratios": [1, 1, 0.75]})
     order = sorted(summary, key=lambda lab: summary[lab][3])
+    number = {label: k + 1 for k, label in enumerate(order)}     # points carry a number, the legend its label
     for ax, col, name in ((axes[0], 0, "still"), (axes[1], 2, "all frames")):
         raw = summary["raw"][col]
         ax.axhline(raw / 5.0, color="grey", ls="--", lw=0.8)
@@ -286,14 +287,19 @@ def _plot(summary: Mapping[str, tuple[float, ...]], default_label: str, path: Pa
             hollow = "no gate" in label or label == "raw"
             ax.scatter(v[3], v[col], s=140 if star else 40, marker="*" if star else "o", zorder=3,
                        facecolors="none" if hollow else c, edgecolors=c)
-            short = label.replace(" (published default)", " (pub.)").replace(" (paper default)", " (paper)")
-            ax.annotate(short, (v[3], v[col]), fontsize=6.5, xytext=(5, 8 if n % 2 else -10),
+            ax.annotate(str(number[label]), (v[3], v[col]), fontsize=7, xytext=(4, 4 if n % 2 else -9),
                         textcoords="offset points")
         ax.set_xlabel("lag (ms, cross-correlation with ground truth)")
         ax.set_ylabel(f"jitter {name} (mm, RMS of lag-aligned residual)")
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
         ax.set_title(f"jitter {name} vs lag (lower-left is better)", fontsize=10)
+    legend = axes[2]
+    legend.axis("off")
+    lines = [f"{number[label]:>2}  {label}" + ("  ★" if label == default_label else "") for label in order]
+    legend.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=7.5,
+                transform=legend.transAxes)
+    legend.set_title("points, by lag", fontsize=10, loc="left")
     fig.suptitle(f"Wrist filters on the {len(Gesture)} synthetic gestures (30 Hz, visitor at 2.5 m); "
                  "star = StabilizerConfig default, hollow = no outlier gate")
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -233,6 +233,18 @@ def diagnostics_values(msg: DiagnosticArray) -> dict[str, dict[str, str]]:
     return {s.name: {kv.key: kv.value for kv in s.values} for s in msg.status}
 
 
+def diagnostics_figures(msg: DiagnosticArray) -> dict[str, float]:
+    """The numeric values of a DiagnosticArray as {status/key: value} (text values are not series)."""
+    figures = {}
+    for status_name, values in diagnostics_values(msg).items():
+        for key, text in values.items():
+            try:
+                figures[f"{status_name}/{key}"] = float(text)
+            except ValueError:
+                continue
+    return figures
+
+
 # --- receive side (visualiser) ---------------------------------------------------------------------
 
 @dataclass(frozen=True)

@@ -223,15 +223,7 @@ class VisualizerNode(Node):
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         if any(s.name == self.health.name for s in msg.status):
             return  # our own health: not a figure of the graph
-        stamp = conv.stamp_to_ns(msg.header.stamp)
-        figures: dict[str, float] = {}
-        for status_name, values in conv.diagnostics_values(msg).items():
-            for key, text in values.items():
-                try:
-                    figures[f"{status_name}/{key}"] = float(text)
-                except ValueError:
-                    continue
-        self.logger.log_diagnostics(stamp, figures)
+        self.logger.log_diagnostics(conv.stamp_to_ns(msg.header.stamp), conv.diagnostics_figures(msg))
 
     def on_health(self) -> None:
         """OK while meshes are shown; WARN on rejected input or no mesh for no_mesh_warn_s, ERROR after 6x."""

@@ -121,18 +121,6 @@ def snapshots(reader: BagReader) -> Iterator[tuple[int, MeshView]]:
             reader.counters[key] += value
 
 
-def _figures(msg: Any) -> dict[str, float]:
-    """The numeric values of a DiagnosticArray as {status/key: value} (text values are not series)."""
-    figures = {}
-    for status_name, values in conv.diagnostics_values(msg).items():
-        for key, text in values.items():
-            try:
-                figures[f"{status_name}/{key}"] = float(text)
-            except ValueError:
-                continue
-    return figures
-
-
 def render_bag(bag: str | Path | BagReader, out_dir: str | Path, every: int = 1, width: int = 640, height: int = 480,
                mode: ColourMode = ColourMode.INTERFERENCE, camera: Camera | None = None,
                gif_fps: float | None = None) -> list[Path]:
@@ -182,7 +170,7 @@ def bag_to_rerun(bag: str | Path | BagReader, logger: RerunLogger) -> dict[str, 
             except InputError:
                 rejected["wands_rejected"] += 1
         elif msgtype == DIAGNOSTICS:
-            logger.log_diagnostics(conv.stamp_to_ns(msg.header.stamp), _figures(msg))
+            logger.log_diagnostics(conv.stamp_to_ns(msg.header.stamp), conv.diagnostics_figures(msg))
         elif msgtype in (MESH, TOPOLOGY, DROPLETS):
             log_film(assembler.add(msgtype, msg))
     log_film(assembler.finish())
