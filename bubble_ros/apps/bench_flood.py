@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 import tempfile
 import time
@@ -251,11 +252,41 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="also run the visualizer (saving to a temporary .rrd): the four-process graph")
     parser.add_argument("--no-flood", action="store_true", help="only the baseline phase (the end-to-end figure)")
     parser.add_argument("--threads", type=int, default=1, help="simulator numba threads (default 1)")
+    parser.add_argument("--write-doc", action="store_true",
+                        help="also write the end-to-end row into README's bench_flood:threads<N> block")
     return parser.parse_args(argv)
 
 
+E2E_HEADER = ("| simulator threads | meshes/s | latency p50 / p99 ms | CPU % of a core: simulator, stabilizer, "
+              "visualizer | RSS MB: simulator, stabilizer, visualizer | load1 |")
+E2E_RULE = "|---:|---:|---:|---|---|---:|"
+
+
+def end_to_end_row(phase: PhaseStats, threads: int) -> str:
+    """README's end-to-end row: threads, mesh rate, latency p50/p99, CPU and RSS per process, load."""
+    lat = phase.latency_ms
+    p50, p99 = (np.percentile(lat, [50, 99]) if lat.size else (np.nan, np.nan))
+    cpu = ", ".join(f"{phase.cpu.get(n, float('nan')):.0f}" for n in ("simulator", "stabilizer", "visualizer"))
+    rss = ", ".join(f"{phase.rss_mb.get(n, float('nan')):.0f}" for n in ("simulator", "stabilizer", "visualizer"))
+    return (f"| {threads} | {phase.meshes / phase.duration_s:.1f} | {p50:.0f} / {p99:.0f} | {cpu} | {rss} | "
+            f"{phase.load[0]:.2f} |")
+
+
+def write_doc(args: argparse.Namespace, raw: list[str], phase: PhaseStats) -> None:
+    """README's block for this thread count, with the command and the date."""
+    from datetime import datetime, timezone
+
+    from bubble_ros.apps.doc_blocks import README, replace_block
+
+    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [f"`{shlex.join(['bench_flood', *raw])}` — {stamp}", "", E2E_HEADER, E2E_RULE,
+             end_to_end_row(phase, args.threads)]
+    replace_block(README, lines, "bench_flood", f"threads{args.threads}")
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    raw = list(sys.argv[1:] if argv is None else argv)
+    args = parse_args(raw)
     from bubble_ros.nodes.runner import configure_middleware
 
     configure_middleware()
@@ -308,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
           "the skeletons being stamped with the node clock; coalesced/skipped = stabilizer/simulator counters; "
           "load1 = 1-minute load average at the end of the phase; cpu% = share of one core per process; "
           "RSS = VmRSS at the end of the phase)")
+    if args.write_doc:
+        write_doc(args, raw, phases[0])
     return 0 if all(c == 0 for c in codes) else 1
 
 
