@@ -40,3 +40,26 @@ def orient_up(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
 
 def still_control() -> Control:
     return Control()
+
+
+def brute_force_self_contacts(effect, model, state, pairs: list[int] | None = None) -> np.ndarray:  # noqa: ANN001
+    """All-pairs reference of the collision effect's self-contact forces (non-neighbours closer than the
+    contact distance), for the tests of its broad phase; `pairs` (if given) gets the count of ordered pairs."""
+    x, v, m = state.x, state.v, model.mass
+    p = effect.params
+    d_c, w2, c = effect.contact_distance, p.contact_omega ** 2, 2 * p.damping_ratio * p.contact_omega
+    diff = x[:, None, :] - x[None, :, :]
+    dist = np.linalg.norm(diff, axis=2)
+    close = (dist < d_c) & (dist > 0)
+    for i in range(len(x)):
+        close[i, model.ring_nbr[model.ring_ptr[i]:model.ring_ptr[i + 1]]] = False
+    i_idx, j_idx = np.nonzero(close)
+    if pairs is not None:
+        pairs.append(len(i_idx))
+    ref = np.zeros_like(x)
+    if len(i_idx):
+        u = diff[i_idx, j_idx] / dist[i_idx, j_idx, None]
+        mu = 2 * m[i_idx] * m[j_idx] / (m[i_idx] + m[j_idx])
+        vn = np.einsum("ij,ij->i", v[i_idx] - v[j_idx], u)
+        np.add.at(ref, i_idx, (mu * (w2 * (d_c - dist[i_idx, j_idx]) - c * vn))[:, None] * u)
+    return ref

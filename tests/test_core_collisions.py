@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from _effect_meshes import disc, icosphere, model_from_mesh, state_for
+from _effect_meshes import brute_force_self_contacts, disc, icosphere, model_from_mesh, state_for
 from bubble_ros.core.effects import bursting, collisions
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState
@@ -67,22 +67,9 @@ def test_spatial_hash_matches_brute_force():
     state.v[:] = rng.normal(size=x.shape)
     effect = collisions.build({"ground": False, "contact_fraction": 0.9}, model)
     f = _apply(effect, model, state)
-    d_c = effect.contact_distance
-    p = effect.params
-    w2, c = p.contact_omega ** 2, 2 * p.damping_ratio * p.contact_omega
-    ref = np.zeros_like(x)
-    diff = x[:, None, :] - x[None, :, :]
-    dist = np.linalg.norm(diff, axis=2)
-    close = (dist < d_c) & (dist > 0)
-    for i in range(len(x)):
-        close[i, model.ring_nbr[model.ring_ptr[i]:model.ring_ptr[i + 1]]] = False
-    i_idx, j_idx = np.nonzero(close)
-    assert len(i_idx) > 20
-    u = diff[i_idx, j_idx] / dist[i_idx, j_idx, None]
-    mi, mj = model.mass[i_idx], model.mass[j_idx]
-    mu = 2 * mi * mj / (mi + mj)
-    vn = np.einsum("ij,ij->i", state.v[i_idx] - state.v[j_idx], u)
-    np.add.at(ref, i_idx, (mu * (w2 * (d_c - dist[i_idx, j_idx]) - c * vn))[:, None] * u)
+    pairs: list[int] = []
+    ref = brute_force_self_contacts(effect, model, state, pairs)
+    assert pairs[0] > 20
     assert np.allclose(f, ref, rtol=1e-10, atol=1e-18)
 
 

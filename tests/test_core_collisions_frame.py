@@ -7,9 +7,9 @@ import copy
 import numpy as np
 import pytest
 
-from _effect_meshes import disc, model_from_mesh, state_for
+from _effect_meshes import brute_force_self_contacts, disc, model_from_mesh, state_for
 from bubble_ros.core.effects import collisions
-from bubble_ros.core.model import Control, Model, State
+from bubble_ros.core.model import Control
 
 FRAME = 0.02
 
@@ -24,26 +24,6 @@ def _two_sheets(gap: float, tilt: float = 0.0, rings: int = 6):
     x2[:, 2] += 1.0
     model = model_from_mesh(x2, np.vstack([tri, tri + n]), film_sizes=[n, n])
     return model, state_for(model, x2, 1e-6), n
-
-
-def _brute_force(effect: collisions.CollisionsEffect, model: Model, state: State) -> np.ndarray:
-    """All-pairs reference of the self-contact forces (non-neighbours closer than the contact distance)."""
-    x, v, m = state.x, state.v, model.mass
-    p = effect.params
-    d_c, w2, c = effect.contact_distance, p.contact_omega ** 2, 2 * p.damping_ratio * p.contact_omega
-    diff = x[:, None, :] - x[None, :, :]
-    dist = np.linalg.norm(diff, axis=2)
-    close = (dist < d_c) & (dist > 0)
-    for i in range(len(x)):
-        close[i, model.ring_nbr[model.ring_ptr[i]:model.ring_ptr[i + 1]]] = False
-    i_idx, j_idx = np.nonzero(close)
-    ref = np.zeros_like(x)
-    if len(i_idx):
-        u = diff[i_idx, j_idx] / dist[i_idx, j_idx, None]
-        mu = 2 * m[i_idx] * m[j_idx] / (m[i_idx] + m[j_idx])
-        vn = np.einsum("ij,ij->i", v[i_idx] - v[j_idx], u)
-        np.add.at(ref, i_idx, (mu * (w2 * (d_c - dist[i_idx, j_idx]) - c * vn))[:, None] * u)
-    return ref
 
 
 def _forces(effect, model, state, h=1e-4, control=None):
@@ -69,7 +49,7 @@ def test_sheets_approaching_at_wand_speeds_match_brute_force_every_substep(speed
         effect.frame(model, state, Control(), np.zeros_like(state.x), FRAME)
         for _ in range(substeps):
             f = _forces(effect, model, state, h)
-            ref = _brute_force(effect, model, state)
+            ref = brute_force_self_contacts(effect, model, state)
             scale = max(float(np.abs(ref).max()), 1e-30)
             worst = max(worst, float(np.abs(f - ref).max()) / scale)
             seen += int(np.count_nonzero(np.abs(ref).max(axis=1) > 0))
@@ -108,7 +88,7 @@ def test_a_particle_jumping_farther_than_the_skin_mid_frame_triggers_a_rebuild()
     state.x[k] = state.x[n // 2] + [0.0, 0.0, 0.3 * effect.contact_distance]
     f = _forces(effect, model, state)
     assert effect.list_builds == builds + 1
-    ref = _brute_force(effect, model, state)
+    ref = brute_force_self_contacts(effect, model, state)
     assert np.abs(ref[k]).max() > 0
     assert np.allclose(f, ref, rtol=1e-10, atol=1e-18)
 
@@ -125,7 +105,7 @@ def test_the_list_is_reused_within_a_frame_when_particles_follow_their_predictio
     h = FRAME / substeps
     for _ in range(substeps):                               # fast, but exactly along the predicted paths
         f = _forces(effect, model, state, h)
-        assert np.allclose(f, _brute_force(effect, model, state), rtol=1e-10, atol=1e-18)
+        assert np.allclose(f, brute_force_self_contacts(effect, model, state), rtol=1e-10, atol=1e-18)
         state.x += h * state.v
     assert effect.list_builds == builds
     effect.frame(model, state, Control(), np.zeros_like(state.x), FRAME)
@@ -159,7 +139,7 @@ def test_a_teleporting_particle_keeps_the_list_short_and_correct():
     assert effect.candidates < 4 * len(state.x)
     state.x[0] = state.x[n] - [0.0, 0.0, 0.2 * effect.contact_distance]   # it lands under the upper sheet
     f = _forces(effect, model, state)
-    assert np.allclose(f, _brute_force(effect, model, state), rtol=1e-10, atol=1e-18)
+    assert np.allclose(f, brute_force_self_contacts(effect, model, state), rtol=1e-10, atol=1e-18)
     assert np.abs(f[0]).max() > 0
 
 

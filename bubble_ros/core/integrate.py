@@ -490,6 +490,7 @@ def advance_frame(model: Model, state: State, control: Control, effects: Sequenc
     n, h, plan, omega_sq, damping = frame_plan(model, state, effects, frame_dt, options)
     stiff = [e for e in effects if e.per_substep]
     implicit = integrator is Integrator.IMPLICIT
+    mass = inertia(model) if implicit else model.mass       # fixed within the frame
     relax = next((r for r in (e.relaxation() for e in effects) if r is not None), None)
     decay = math.exp(-relax.rate * h) if relax is not None else 1.0
     b = model.boundary
@@ -511,7 +512,7 @@ def advance_frame(model: Model, state: State, control: Control, effects: Sequenc
             jacobians = [j for j in (e.jacobian(model, state) for e in stiff) if j is not None]
             if not jacobians:
                 raise FilmError("the implicit integrator needs an effect with a spring Jacobian (surface_tension)")
-            cg += implicit_euler_multi(state.x, state.v, f, inertia(model), model.inv_mass, model.ring_ptr,
+            cg += implicit_euler_multi(state.x, state.v, f, mass, model.inv_mass, model.ring_ptr,
                                        model.ring_nbr, jacobians, h).iterations
         elif relax is None:
             symplectic_euler(state.x, state.v, f, model.inv_mass, h)
