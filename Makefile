@@ -12,7 +12,7 @@ help:
 	@echo "make bench  - print the film, input and scene-survey benchmarks"
 	@echo "make bench-accuracy - error vs CPU time against the closed forms; rewrites docs/accuracy.md, README block, plots"
 	@echo "make bags   - regenerate the recordings in bags/"
-	@echo "make render - render PNG pictures of the paper scenes into docs/img/"
+	@echo "make render - simulate the paper scenes at full particle count, draw docs/img/scenes/ (~half an hour)"
 
 setup:
 	@bash scripts/setup_env.sh
@@ -42,7 +42,7 @@ bags: setup
 	$(VENV)/bin/bubble_make_bags
 
 render: setup
-	$(VENV)/bin/bubble_render
+	NUMBA_NUM_THREADS=1 nice $(VENV)/bin/bubble_render
 
 clean:
 	rm -rf build out .pytest_cache

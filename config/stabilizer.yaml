@@ -21,6 +21,8 @@ stabilizer:
     max_speed_mps: 8.0
     max_accel_mps2: 150.0
     max_gap_s: 0.5               # a longer gap resets the filter
+    reacquire_speed_mps: 3.0     # after a hold the wand glides back onto the hand this much faster than it moves
+    glide_after_s: 0.1           # only holds longer than this glide; shorter dropouts snap under the speed clamp
     future_margin_s: 2.0         # a skeleton stamped further ahead of this node's clock is rejected
     reset_gap_s: 0.5             # a longer jump back (restarted camera, clock step) resyncs: filters reset
     inferred_weight: 0.3         # inferred joints count this much; lost joints hold the wand

@@ -24,7 +24,7 @@ def rim_speed_table() -> None:
         model = model_from_mesh(x, tri, boundary)
         state = state_for(model, x, e)
         effect = bursting.build({"gamma": 0.03, "spawn_droplets": False}, model)
-        effect.ignite(np.array([0]), 0.0)
+        bursting.ignite(state, np.array([0]), 0.0)
         t, r = [], []
         while state.alive.any():
             effect.frame(model, state, Control(), np.zeros_like(x), 2e-4)

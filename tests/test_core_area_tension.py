@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from bubble_ros.core.effects import area_tension
+from bubble_ros.core.errors import FilmError
 from film_mesh_builders import grid_film, make_model, make_state, one_numba_thread, sliver_film  # noqa: F401
 
 GAMMA = 0.03
@@ -116,5 +117,5 @@ def test_jacobian_is_positive_and_bound_covers_the_signed_weights():
 
 def test_sliver_sine_parameter_is_range_checked():
     assert area_tension.parse_params({}).sliver_sine == area_tension.SLIVER_SINE
-    with pytest.raises(area_tension.FilmError, match="sliver_sine"):
+    with pytest.raises(FilmError, match="sliver_sine"):
         area_tension.parse_params({"sliver_sine": 0.9})

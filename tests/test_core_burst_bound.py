@@ -17,6 +17,7 @@ from bubble_ros.core.effects import bursting
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.hard_cases import scene_variant
 from bubble_ros.core.model import Control, FilmState
+from bubble_ros.core.params import Physics
 from bubble_ros.core.simulation import Simulation
 from bubble_ros.core.tools import FilmArrays, film_arrays, film_mesh
 from bubble_ros.core.topology import edges_of, surface_pieces
@@ -88,7 +89,7 @@ def test_a_film_in_two_pieces_burst_completes_and_a_new_film_forms(monkeypatch):
         if burst_at is None and s.film_state.shape[0] and s.film_state[0] == FilmState.BURSTING:
             burst_at, deadline = sim.time, float(s.film_burst_deadline[0])
         if front_out is None and burst_at is not None and sim.counters["bursts_finished_by_timeout"] == 0:
-            if s.alive.any() and not np.isfinite(effect.scheduled[s.alive]).any():
+            if s.alive.any() and not np.isfinite(s.burst_scheduled[s.alive]).any():
                 front_out = sim.time                     # the crack is out but the right piece is left
         assert frames < 200, "no new film on the tool"
     assert burst_at is not None and front_out is not None and front_out < deadline
@@ -96,7 +97,7 @@ def test_a_film_in_two_pieces_burst_completes_and_a_new_film_forms(monkeypatch):
     assert sim.counters["bursts_finished_by_timeout"] == 1 and sim.counters["films"] == 2
     # the film went at its deadline, the next one came respawn_delay later
     assert sim.time <= deadline + sim.tool.respawn_delay + 3 * DT
-    assert effect.droplets.count > 0
+    assert sim.state.droplet_r.shape[0] > 0
     assert sim.state.film_state.tolist() == [FilmState.ATTACHED]
 
 
@@ -104,10 +105,11 @@ def test_the_deadline_is_a_generous_taylor_culick_crossing_within_the_cap():
     p = bursting.Params()
     x = np.array([[0.0, 0.0, 0.0], [0.6, 0.0, 0.8]])                 # 1 m across
     e = np.full(2, 1e-6)
-    crossing = 1.0 / bursting.rim_speed(p.gamma, 1e-6)
-    assert bursting.burst_bound_s(p, x, e) == pytest.approx(p.timeout_factor * crossing, rel=1e-12)
-    assert bursting.burst_bound_s(p, x, np.full(2, 1e-4)) == p.max_burst_s      # a thick film: the cap
-    assert bursting.burst_bound_s(p, x[:1], e) == bursting.MIN_BURST_S          # a point: the floor
+    gamma = Physics().gamma
+    crossing = 1.0 / bursting.rim_speed(gamma, 1e-6)
+    assert bursting.burst_bound_s(p, gamma, x, e) == pytest.approx(p.timeout_factor * crossing, rel=1e-12)
+    assert bursting.burst_bound_s(p, gamma, x, np.full(2, 1e-4)) == p.max_burst_s      # a thick film: the cap
+    assert bursting.burst_bound_s(p, gamma, x[:1], e) == bursting.MIN_BURST_S          # a point: the floor
     with pytest.raises(FilmError, match="max_burst_s"):
         bursting.Params(max_burst_s=0.0)
 

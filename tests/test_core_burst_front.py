@@ -29,12 +29,12 @@ def _film(particles: int):
 def _run_front(model, state, centre, compact_every: int | None = None):
     """Ignite the particle nearest the centre at t=0 and run until the film is gone; arrival time per particle.
 
-    With `compact_every`, dead particles are compacted away every so many substeps (remap + rebuild),
-    as the simulator does once per frame.
+    With `compact_every`, dead particles are compacted away every so many substeps (topology.compact carries
+    the front in the state, then rebuild), as the simulator does once per frame.
     """
     effect = bursting.build({"gamma": GAMMA, "spawn_droplets": False}, model)
     start = int(np.argmin(np.linalg.norm(state.x - centre, axis=1)))
-    effect.ignite(np.array([start]), 0.0)
+    bursting.ignite(state, np.array([start]), 0.0)
     arrival = np.full(model.n_particles, np.inf)
     original = np.arange(model.n_particles)
     t_stop = 2.0 * RADIUS / bursting.rim_speed(GAMMA, THICKNESS)
@@ -48,7 +48,7 @@ def _run_front(model, state, centre, compact_every: int | None = None):
         alive_before = state.alive.copy()
         effect.frame(model, state, Control(), np.zeros_like(state.x), H)
         died = alive_before & ~state.alive
-        arrival[original[died]] = effect.ignite_time[died]
+        arrival[original[died]] = state.burst_ignite[died]
         state.time += H
         k += 1
     return arrival, effect
@@ -148,13 +148,13 @@ def test_front_stops_at_a_cut_of_dead_particles():
     assert not np.any((left[si] & right[sj]) | (right[si] & left[sj]))   # only the cut joins the two halves
     state.alive[cut] = False
     effect = bursting.build({"gamma": GAMMA, "spawn_droplets": False}, model)
-    effect.scheduled[cut] = 0.0                    # stale arrival times on dead particles relay nothing
-    effect.ignite(np.array([np.argmin(np.linalg.norm(p - [-0.25, 0.0], axis=1))]), 0.0)
+    state.burst_scheduled = np.where(cut, 0.0, np.inf)   # stale arrival times on dead particles relay nothing
+    bursting.ignite(state, np.array([np.argmin(np.linalg.norm(p - [-0.25, 0.0], axis=1))]), 0.0)
     t_stop = 3.0 * RADIUS / bursting.rim_speed(GAMMA, THICKNESS)   # the far side of its half is < 0.8 m away
     while state.time < t_stop:
         effect.frame(model, state, Control(), np.zeros_like(state.x), H)
         state.time += H
     assert not state.alive[left].any()             # the crack ran through its own half ...
     assert state.alive[right].all()                # ... and not past the cut
-    assert np.all(np.isinf(effect.ignite_time[right])) and np.all(np.isinf(effect.scheduled[right]))
-    assert np.all(np.isinf(effect.ignite_time[cut]))
+    assert np.all(np.isinf(state.burst_ignite[right])) and np.all(np.isinf(state.burst_scheduled[right]))
+    assert np.all(np.isinf(state.burst_ignite[cut]))

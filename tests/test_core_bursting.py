@@ -19,7 +19,7 @@ def _burst_history(e: float, h: float = 2e-4, radius: float = 0.2, rings: int = 
     model = model_from_mesh(x, tri, boundary)
     state = state_for(model, x, e)
     effect = bursting.build({"gamma": GAMMA}, model)
-    effect.ignite(np.array([0]), 0.0)
+    bursting.ignite(state, np.array([0]), 0.0)
     area = barycentric_areas(x, tri)
     forces = np.zeros_like(x)
     times, radii = [], []
@@ -62,7 +62,7 @@ def test_thick_film_does_not_burst_and_thin_spot_starts_a_crack():
 def test_droplets_carry_the_film_mass_and_fall_to_the_ground():
     _, _, model, state, effect = _burst_history(1e-6, h=1e-3, radius=0.1, rings=8)
     assert not state.alive.any()
-    pool = effect.droplets
+    pool = DropletPool(effect.droplet_params, state)      # the droplets are the state's
     assert pool.count == model.triangles.shape[0]
     assert pool.total_mass == pytest.approx(model.mass.sum(), rel=1e-12)
     assert np.all(np.isfinite(pool.positions)) and np.all(pool.radii > 0)
@@ -90,7 +90,7 @@ def test_crack_continues_after_compaction_without_remap():
     model = model_from_mesh(x, tri, boundary)
     state = state_for(model, x, 1e-6)
     effect = bursting.build({}, model)
-    effect.ignite(np.array([0]), 0.0)
+    bursting.ignite(state, np.array([0]), 0.0)
     forces = np.zeros_like(x)
     h = 5e-4
     for _ in range(10):
@@ -121,7 +121,7 @@ def test_parameters_are_validated():
         bursting.build({"speed": 3.0}, model)
 
 
-def test_remap_carries_a_running_crack_through_compaction_exactly():
+def test_state_remap_carries_a_running_crack_through_compaction_exactly():
     x, tri, boundary = disc(0.2, 16)
     h = 5e-4
 
@@ -129,7 +129,7 @@ def test_remap_carries_a_running_crack_through_compaction_exactly():
         model = model_from_mesh(x, tri, boundary)
         state = state_for(model, x, 1e-6)
         effect = bursting.build({"spawn_droplets": False}, model)
-        effect.ignite(np.array([0]), 0.0)
+        bursting.ignite(state, np.array([0]), 0.0)
         original = np.arange(len(x))
         for k in range(20):
             if k == compact_at:
@@ -138,11 +138,11 @@ def test_remap_carries_a_running_crack_through_compaction_exactly():
                 new_index[keep] = np.arange(len(keep))
                 t = model.triangles[np.all(state.alive[model.triangles], axis=1)]
                 model = model_from_mesh(state.x[keep], new_index[t], new_index[np.intersect1d(model.boundary, keep)])
-                time, film_state = state.time, state.film_state.copy()
-                state = state_for(model, x[original[keep]], 1e-6)
-                state.time, state.film_state[:] = time, film_state
+                old, state = state, state_for(model, x[original[keep]], 1e-6)
+                state.time, state.film_state[:] = old.time, old.film_state
+                carried = old.remapped(keep, new_index, np.arange(old.film_state.shape[0]))   # the one re-index
+                state.burst_ignite, state.burst_scheduled = carried.burst_ignite, carried.burst_scheduled
                 original = original[keep]
-                effect.remap(new_index)
                 effect.rebuild(model)
             effect.frame(model, state, Control(), np.zeros_like(state.x), h)
             state.time += h

@@ -37,8 +37,8 @@ def test_stacked_films_repel_along_the_normal_and_slip_tangentially():
     assert np.all(f[:n, 2] < 0) and np.all(f[n:, 2] > 0)   # pushed apart
     assert np.allclose(f[:, :2], 0.0, atol=1e-15)          # no friction: the films slip
     assert np.allclose(f.sum(axis=0), 0.0, atol=1e-15)     # momentum conserved
-    assert effect.max_contacts == 1
-    assert not effect.burst_requests.any()
+    assert state.contact_max == 1
+    assert not state.burst_request.any()
 
 
 def test_fast_impact_requests_a_burst_and_bursting_follows():
@@ -46,10 +46,10 @@ def test_fast_impact_requests_a_burst_and_bursting_follows():
     coll = collisions.build({"ground": False, "lambda_col": 1.75}, model)
     state.v[n:, 2] = -1.0                                  # 1 m/s approach: below λ_col
     _apply(coll, model, state)
-    assert coll.impact.max() == pytest.approx(1.0) and not coll.burst_requests.any()
+    assert coll.impact.max() == pytest.approx(1.0) and not state.burst_request.any()
     state.v[n:, 2] = -3.0
     f = _apply(coll, model, state)
-    assert coll.burst_requests.all()
+    assert state.burst_request.all()
     assert np.all(f[n:, 2] > f[:n, 2])                     # damping resists the approach
     burst = bursting.build({}, model)
     burst.link({"bursting": burst, "collisions": coll})
@@ -83,7 +83,7 @@ def test_ground_and_wand_tips_push_bubbles_but_not_the_attached_film():
     ctl = Control(left=np.array([0.05, 0.0, 0.04]), right=np.array([5.0, 5.0, 5.0]))
     f = _apply(effect, model, state, ctl)
     below = x[:, 2] < 0.0
-    assert np.all(f[below, 2] > 0) and effect.burst_requests[below].all()
+    assert np.all(f[below, 2] > 0) and state.burst_request[below].all()
     state.v[:] = 0.0
     f = _apply(effect, model, state, ctl)
     away = x - ctl.left

@@ -123,10 +123,16 @@ def test_forces_do_not_depend_on_which_valid_list_is_used():
     framed = collisions.build(params, model)
     framed.frame(model, state, Control(), np.zeros_like(state.x), FRAME)
     twin = copy.deepcopy(framed)
-    f_lazy, f_framed, f_twin = (_forces(e, model, state) for e in (lazy, framed, twin))
+    most = []
+    f_lazy, f_framed, f_twin = [], [], []
+    for e, out in ((lazy, f_lazy), (framed, f_framed), (twin, f_twin)):
+        state.contact_max = 1
+        out.append(_forces(e, model, state))
+        most.append(state.contact_max)
+    f_lazy, f_framed, f_twin = f_lazy[0], f_framed[0], f_twin[0]
     assert np.abs(f_lazy).max() > 0
     assert np.array_equal(f_lazy, f_framed) and np.array_equal(f_lazy, f_twin)
-    assert lazy.max_contacts == framed.max_contacts == twin.max_contacts > 1
+    assert most[0] == most[1] == most[2] > 1
 
 
 def test_a_teleporting_particle_keeps_the_list_short_and_correct():
@@ -158,8 +164,8 @@ def test_impacts_and_burst_requests_are_cleared_when_the_contact_ends():
     effect = collisions.build({"ground": True, "ground_z": 1.0 + 1e-3}, model)   # the lower sheet is below it
     state.v[n:, 2] = -3.0                                  # fast approach: burst requests
     _forces(effect, model, state)
-    assert effect.burst_requests[n:].all() and (effect.impact[:n] > 0).all()
+    assert state.burst_request[n:].all() and (effect.impact[:n] > 0).all()
     state.x[n:, 2] += 0.05                                  # apart, and off the ground
     state.x[:n, 2] += 0.01
     assert np.all(_forces(effect, model, state) == 0.0)
-    assert not effect.burst_requests.any() and not effect.impact.any()
+    assert not state.burst_request.any() and not effect.impact.any()

@@ -168,7 +168,7 @@ def test_straight_gesture_with_air_inertia_stays_on_the_wire():
     from bubble_ros.core.scene import load_scene
     from bubble_ros.core.simulation import Simulation
     scene = load_scene("fig8")
-    effects = {**scene.effects, "air_drag": {**dict(scene.effects["air_drag"]), "drag_coefficient": 0.0}}
+    effects = {**scene.effects, "air_drag": dataclasses.replace(scene.effects["air_drag"], drag_coefficient=0.0)}
     scene = dataclasses.replace(scene, tool=dataclasses.replace(scene.tool, particles=300, air_mass=True),
                                 input=dataclasses.replace(scene.input, duration_s=4.5), effects=effects)
     sim = Simulation(scene)

@@ -105,8 +105,9 @@ def test_kernels_give_identical_bits_on_one_and_two_threads(film):
 
     def film_springs():
         f = np.zeros_like(x)
-        st.film_spring_forces(x, v, model.ring_ptr, model.ring_nbr, rest, np.full(len(x), 1e-6), np.zeros(1),
-                              np.zeros(len(x), np.int32), 12.3, 10.0, 1e-6, f)
+        spring_rest = model.rest_length * 0.9
+        st.film_spring_forces(x, v, model, spring_rest, np.full(len(x), 1e-6), np.zeros(1), 12.3, 10.0, 1e-6,
+                              np.zeros((model.n_springs, st.SPRING_TERMS)), f)
         return f
 
     def power():
@@ -120,6 +121,28 @@ def test_kernels_give_identical_bits_on_one_and_two_threads(film):
         two = with_threads(2, fn)
         assert np.all(np.isfinite(one))
         assert one.tobytes() == two.tobytes(), fn.__name__   # same machine, same inputs: same bits
+
+
+def test_per_spring_pass_gives_the_bits_of_the_per_vertex_pass(film):
+    """film_spring_forces (each root once per spring, then gathered) equals spring_forces with E = Eq. 4 bit for
+    bit, a collapsed spring (zero length: no force) included, in a young and an old film."""
+    model, x, v, _, _ = film
+    rng = np.random.default_rng(11)
+    xs = x.copy()
+    s = model.n_springs // 2
+    xs[model.spring_j[s]] = xs[model.spring_i[s]]            # one collapsed spring
+    spring_rest = model.rest_length * rng.uniform(0.8, 1.0, size=model.n_springs)
+    thickness = rng.uniform(0.2e-6, 3e-6, size=len(x))
+    params = st.parse_params({})
+    for age in (0.0, 100.0):
+        E = st.elasticity(thickness, age, params)
+        want = np.ones_like(x)                                  # both add into f
+        st.spring_forces(xs, v, model.ring_ptr, model.ring_nbr, spring_rest[model.ring_spring], E, 1e-6, want)
+        got = np.ones_like(x)
+        st.film_spring_forces(xs, v, model, spring_rest, thickness, np.array([age]), params.w_E,
+                              params.marangoni_lifetime, 1e-6, np.zeros((model.n_springs, st.SPRING_TERMS)), got)
+        assert np.all(np.isfinite(got))
+        assert got.tobytes() == want.tobytes()
 
 
 def test_serial_python_and_parallel_spring_kernel_agree(film):
@@ -233,7 +256,7 @@ def test_params_reject_unknown_and_area_range():
         st.parse_params({"stiffness": 1.0})
     with pytest.raises(FilmError, match="gamma"):
         area_tension.parse_params({"gamma": 0.1})
-    assert area_tension.parse_params({}).gamma == 0.03   # exact: the default literal
+    assert area_tension.build({}, make_model(*grid_film(3))).gamma == 0.03   # exact: physics.gamma's default literal
 
 
 def test_substeps_satisfy_the_bound_and_are_minimal():

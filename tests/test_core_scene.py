@@ -92,11 +92,12 @@ def test_bag_source_needs_a_bag_and_missing_scene_lists_shipped_ones():
         load_scene("no_such_scene")
 
 
-def test_loading_does_not_import_effect_modules():
+def test_loading_imports_only_the_listed_effects_modules():
+    """Loading builds each listed effect's typed Params, so it imports exactly those modules (and base)."""
     import subprocess
     import sys
-    code = ("import sys; from bubble_ros.core.scene import load_scene; s = load_scene('default'); "
-            "print(sorted(m for m in sys.modules if m.startswith('bubble_ros.core.effects.') and m != "
-            "'bubble_ros.core.effects.base'))")
+    code = ("import sys; from bubble_ros.core.scene import scene_from_mapping; "
+            "s = scene_from_mapping({'effects': {'gravity': {}, 'bursting': {}}}); "
+            "print(sorted(m.rsplit('.', 1)[1] for m in sys.modules if m.startswith('bubble_ros.core.effects.')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "[]"
+    assert out.strip() == "['base', 'bursting', 'gravity']"

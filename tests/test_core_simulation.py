@@ -267,11 +267,9 @@ def test_bursting_is_linked_to_collisions_and_droplets_fall_without_film_particl
     effects = {"surface_tension": {"w_E": 12.3, "w_e": 0.03}, "gravity": {}, "collisions": {},
                "bursting": {"lambda_thi": 30.0}}
     sim = Simulation(_scene(effects=effects, respawn_delay=5.0))
-    fx = dict(sim.effects)
-    assert fx["bursting"].collision_source is fx["collisions"]
     sim.step(Control(left=LEFT0, right=RIGHT0))
     interior = np.setdiff1d(np.arange(sim.model.n_particles), sim.model.boundary)
-    fx["bursting"].ignite(interior[:1], sim.time)                # a poke: the crack runs over the film
+    bubble_ros.core.effects.bursting.ignite(sim.state, interior[:1], sim.time)   # a poke: the crack runs over the film
     for _ in range(40):
         sim.step(Control(left=LEFT0, right=RIGHT0))
         if sim.model.n_particles == 0:
@@ -296,3 +294,26 @@ def test_compaction_passes_the_old_to_new_index_to_remap():
     sim.step(Control(left=LEFT0, right=RIGHT0))
     assert len(seen) == 1 and seen[0].shape == (n,)
     assert np.all(seen[0][interior] == -1) and np.sum(seen[0] >= 0) == n - 5
+
+
+def test_a_bubble_that_reaches_the_floor_pops_there_when_the_scene_has_bursting():
+    """With the bursting effect a sinking bubble bursts from its floor contact into droplets (not removed)."""
+    effects = {"surface_tension": {"w_E": 12.3}, "gravity": {}, "air_drag": {"rate": 10.0, "wind": [0.0, 1.0, 0.0]},
+               "bursting": {"lambda_thi": 30.0}}
+    sim = Simulation(_scene(effects=effects, floor_z=0.2))
+    mid = 0.5 * (LEFT0 + RIGHT0)
+    close = lambda t: min(max((t - 0.6) / 0.4, 0.0), 1.0)  # noqa: E731
+    _frames(sim, lambda t: LEFT0 + (mid - LEFT0) * close(t) + [-0.02, 0, 0],
+            lambda t: RIGHT0 + (mid - RIGHT0) * close(t) + [0.02, 0, 0], 55)
+    assert sim.counters["bubbles"] == 1
+    for _ in range(1500):
+        if sim.counters["bubbles_popped_on_floor"]:
+            break
+        _frames(sim, lambda t: mid + [-0.35, 0, 0], lambda t: mid + [0.35, 0, 0], 1)
+    assert sim.counters["bubbles_popped_on_floor"] == 1 and sim.counters["bubbles_removed"] == 0
+    droplets = 0
+    for _ in range(30):
+        _frames(sim, lambda t: mid + [-0.35, 0, 0], lambda t: mid + [0.35, 0, 0], 1)
+        droplets = max(droplets, sim.snapshot().droplet_radii.shape[0])
+    assert FilmState.BUBBLE not in sim.state.film_state            # the crack crossed it
+    assert droplets > 0                                             # ... into droplets

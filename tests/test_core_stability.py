@@ -49,7 +49,7 @@ def energy(effect, model, state) -> float:
     t = model.triangles
     x = state.x
     area = 0.5 * np.linalg.norm(np.cross(x[t[:, 1]] - x[t[:, 0]], x[t[:, 2]] - x[t[:, 0]]), axis=1).sum()
-    return kinetic + 2.0 * effect.params.gamma * float(area)
+    return kinetic + 2.0 * effect.gamma * float(area)
 
 
 def area_floor(model, state, effect) -> float:
@@ -59,7 +59,7 @@ def area_floor(model, state, effect) -> float:
     t = model.triangles
     area = 0.5 * np.linalg.norm(np.cross(flat[t[:, 1]] - flat[t[:, 0]], flat[t[:, 2]] - flat[t[:, 0]]),
                                 axis=1).sum()
-    return 2.0 * effect.params.gamma * float(area) if isinstance(effect, area_tension.AreaTension) else 0.0
+    return 2.0 * effect.gamma * float(area) if isinstance(effect, area_tension.AreaTension) else 0.0
 
 
 def assert_bounded(effect, model, state, frames=5, substeps=None, factor=10.0) -> int:

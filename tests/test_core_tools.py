@@ -6,6 +6,7 @@ import pytest
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control
+from bubble_ros.core.params import Physics
 from bubble_ros.core.tools import (
     Ring,
     Rope,
@@ -102,7 +103,7 @@ def test_hundred_thousand_particles_build():
 
 
 def test_rope_keeps_length_and_pins_its_tips():
-    params = ToolParams(wire_top_length=0.8, wire_height=0.5)
+    params = ToolParams(wire_top_length=0.8, physics=Physics(h_wire=0.5))
     rope = Rope(params)
     closed = lambda p: np.linalg.norm(np.diff(np.concatenate([p, p[:1]]), axis=0), axis=1)  # noqa: E731
     left, right = np.array([-0.2, 0.1, 1.2]), np.array([0.25, 0.3, 1.4])

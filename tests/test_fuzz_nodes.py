@@ -678,7 +678,8 @@ def test_bag_recorder_keeps_10k_raw_messages_per_topic(ros_domain, tmp_path):
     types = {qos.SKELETON: "bubble_ros_msgs/msg/Skeleton", qos.SKELETON_TRUTH: "bubble_ros_msgs/msg/Skeleton",
              qos.WANDS: "bubble_ros_msgs/msg/WandPair", qos.FILM_MESH: "bubble_ros_msgs/msg/FilmMesh",
              qos.FILM_TOPOLOGY: "bubble_ros_msgs/msg/FilmTopology", qos.DROPLETS: "bubble_ros_msgs/msg/Droplets",
-             qos.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray", qos.SCENE: "std_msgs/msg/String"}
+             qos.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray", qos.SCENE: "std_msgs/msg/String",
+             qos.TF_STATIC: "tf2_msgs/msg/TFMessage"}
     assert set(types) == set(DEFAULT_TOPICS)
     fuzz = Fuzzer(SEED + 4)
     bag = tmp_path / "fuzz_bag"

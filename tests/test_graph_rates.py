@@ -11,7 +11,7 @@ import signal
 import numpy as np
 import pytest
 
-from bubble_ros.nodes.rates import MIN_STAMP_FRACTION, RateError, RateLimiter, SequenceGaps
+from bubble_ros.nodes.rates import MIN_STAMP_FRACTION, RateError, RateLimiter, RecordedPacing, SequenceGaps
 
 MS = 1_000_000
 
@@ -43,6 +43,20 @@ def test_rate_limiter_spaces_stamps_after_a_stall_and_follows_a_resync():
     assert lim.offer(4, 5 * MS, 200 * MS) == 4
     # the node clock jumps back (sim time restarted): not blocked either
     assert lim.offer(5, 20 * MS, 10 * MS) == 5
+
+
+def test_recorded_pacing_sends_at_the_recorded_spacing_scaled_and_loops():
+    """bag_player's and the bag source's pacing: offsets from the first log time against the clock since the
+    first take, times the speed; every message once, in order; a loop starts over on a fresh clock."""
+    pace = RecordedPacing([1000 * MS, 1000 * MS, 1010 * MS, 1040 * MS])  # two at once, then +10, +40 ms
+    assert list(pace.take(5 * MS)) == [0, 1]  # the clock starts here
+    assert list(pace.take(14 * MS)) == [] and list(pace.take(15 * MS)) == [2]
+    assert not pace.at_end(loop=False)
+    assert list(pace.take(25 * MS, speed=2.0)) == [3]  # 20 ms elapsed x 2 = 40 ms of the recording
+    assert pace.done and pace.at_end(loop=False)
+    assert not pace.at_end(loop=True) and not pace.done  # starts over
+    assert list(pace.take(500 * MS)) == [0, 1] and list(pace.take_next(5)) == [2, 3] and pace.done
+    assert list(RecordedPacing([]).take(0)) == [] and RecordedPacing([]).at_end(loop=False)
 
 
 @pytest.mark.parametrize("rate", [0.0, -1.0, float("inf"), float("nan")])

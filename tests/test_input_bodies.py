@@ -23,7 +23,7 @@ def sel(**kw):
 def test_nearest_body_is_chosen_first():
     s = sel()
     f = s.update([body(1, 1.0, 3.5, 0), body(2, 0.1, 2.6, 0)], 0)
-    assert f.body_id == 2 and s.driver_id == 2
+    assert f.body_id == 2 and s.active_body == 2
 
 
 def test_challenger_must_be_nearer_by_the_margin_for_the_switch_time():
@@ -53,7 +53,7 @@ def test_missing_driver_holds_until_timeout_then_another_body_drives():
     s.update([body(1, 0.0, 2.5, 0), body(2, 1.0, 2.5, 0)], 0)
     for k in range(1, 15):                        # 0.47 s without body 1: wands hold
         assert s.update([body(2, 1.0, 2.5, k)], k * PERIOD_NS) is None
-    assert s.driver_id == 1
+    assert s.active_body == 1
     f = s.update([body(2, 1.0, 2.5, 20)], 20 * PERIOD_NS)
     assert f.body_id == 2 and s.counters["timeout"] == 1
     assert sel().update([], 0) is None

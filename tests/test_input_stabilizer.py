@@ -104,7 +104,11 @@ def test_long_gap_resets_the_filter():
     moved = LEFT_CAM + np.array([0.3, 0.0, 0.0])
     e = s.update(frame(30 + 30, left=moved))                       # 1 s later
     assert s.counters["gap_reset"] == 2                            # counted per hand
-    np.testing.assert_allclose(e.left.position, s.camera_to_world(moved.astype(np.float32)), atol=1e-9)
+    target = s.camera_to_world(moved.astype(np.float32))
+    np.testing.assert_allclose(e.left.smoothed_position, target, atol=1e-9)   # the filter restarted there
+    held = s.camera_to_world(LEFT_CAM.astype(np.float32))
+    glide = s.config.reacquire_speed_mps * 0.1                       # the wand glides there (0.1 s clamp window)
+    assert np.linalg.norm(e.left.position - held) == pytest.approx(glide, rel=1e-6)
     # without a gap the same jump is smoothed
     s2 = stab(method=FilterMethod.ONE_EURO, one_euro=OneEuroParams(0.1, 0.0))
     _steady(s2, 30)
@@ -155,18 +159,40 @@ def test_speed_clamp_limits_the_step_of_a_jump():
     assert s.counters["speed_clamped"] >= 1
 
 
-def test_returning_hand_slews_instead_of_jumping():
-    s = stab(method=FilterMethod.NONE, max_speed_mps=2.0)
+def test_returning_hand_glides_instead_of_jumping():
+    s = stab(method=FilterMethod.NONE, max_speed_mps=2.0, reacquire_speed_mps=1.0)
     before = _steady(s)
     far = LEFT_CAM + np.array([1.0, 0.0, 0.0])
     e = s.update(frame(5 + 60, left=far))                           # back after 2 s, 1 m away
     assert s.counters["gap_reset"] == 2
-    assert np.linalg.norm(e.left.position - before.left.position) == pytest.approx(0.2, rel=1e-6)
-    for k in range(66, 80):                                         # then 2 m/s × 33 ms per frame
+    assert np.linalg.norm(e.left.position - before.left.position) == pytest.approx(0.1, rel=1e-6)   # 1 m/s × 0.1 s
+    for k in range(66, 100):                                        # then 1 m/s × 33 ms per frame
         e = s.update(frame(k, left=far))
     np.testing.assert_allclose(e.left.position, s.camera_to_world(far.astype(np.float32)), atol=1e-9)
 
 
+@pytest.mark.parametrize("lost_frames", [3, 6, 12])
+def test_a_hand_lost_while_moving_glides_back_at_the_reacquire_speed(lost_frames):
+    """The visitor's hand moves on at 0.6 m/s while its wrist is not tracked (the wand holds); when it is seen
+    again the wand glides onto it at most reacquire_speed + the hand's speed, never jumping the held gap, and
+    then follows the hand again. Each output step is timed from the previous output (held ones included)."""
+    reacquire = 1.0
+    s = stab(reacquire_speed_mps=reacquire)
+    hand_speed = 0.6
+    dx = hand_speed * PERIOD_NS * 1e-9                               # camera x is world y (metres per frame)
+    pos = [LEFT_CAM + np.array([k * dx, 0.0, 0.0]) for k in range(120)]
+    outputs = []
+    for k in range(120):
+        lost = 30 <= k < 30 + lost_frames
+        e = s.update(frame(k, left=pos[k], left_state=TrackingState.NOT_TRACKED if lost else TrackingState.TRACKED))
+        outputs.append((k, e.left.position.copy(), e.left.tracked))
+    limit = (reacquire + 1.5 * hand_speed) * PERIOD_NS * 1e-9 + 1e-9   # the filter's speed may overshoot a little
+    steps = [np.linalg.norm(b[1] - a[1]) for a, b in zip(outputs[30:-1], outputs[31:], strict=True)]
+    assert max(steps) <= limit
+    held_gap = lost_frames * dx
+    assert max(steps) < held_gap or lost_frames <= 1                  # the held gap was not jumped in one frame
+    truth_end = s.camera_to_world(pos[-1])
+    assert np.linalg.norm(outputs[-1][1] - truth_end) < 0.05          # caught up and following again
 def test_acceleration_clamp_limits_the_velocity_change():
     s = stab(method=FilterMethod.NONE, max_accel_mps2=10.0)
     _steady(s)
@@ -254,3 +280,16 @@ def test_trusted_teleport_is_rejected_then_reacquired():
 def test_config_rejects_a_gate_of_the_wrong_type():
     with pytest.raises(InputError, match="gate"):
         StabilizerConfig(gate={"enabled": True})  # type: ignore[arg-type]
+
+
+def test_a_dropped_frame_is_caught_up_at_once_not_glided():
+    """A hold no longer than glide_after_s (one dropped frame) snaps back under the speed clamp as before, so
+    the frequent single dropouts of a Kinect add no lag; only longer holds glide."""
+    s = stab(method=FilterMethod.NONE, reacquire_speed_mps=0.5, glide_after_s=0.1)
+    dx = 2.0 * PERIOD_NS * 1e-9                                        # a fast hand: 2 m/s
+    for k in range(12):
+        lost = k == 8
+        e = s.update(frame(k, left=LEFT_CAM + np.array([k * dx, 0.0, 0.0]),
+                           left_state=TrackingState.NOT_TRACKED if lost else TrackingState.TRACKED))
+    np.testing.assert_allclose(e.left.position, s.camera_to_world((LEFT_CAM + [11 * dx, 0.0, 0.0]).astype(np.float32)),
+                               atol=1e-6)

@@ -12,7 +12,7 @@ from PIL import Image
 
 from bubble_ros.apps import render_scenes as rs
 from bubble_ros.core.scene import SCENES_DIR, load_scene
-from bubble_ros.render.demo import DemoSnapshot, sphere_snapshot
+from bubble_ros.render.demo import DemoSnapshot, disc_snapshot, sphere_snapshot
 from bubble_ros.render.thinfilm import ColourMode
 
 W, H = 120, 90
@@ -76,6 +76,15 @@ def test_run_follows_the_gesture_stamps_and_keeps_snapshots(small_run: rs.SceneR
     assert small_run.scene.tool.particles == 150 and small_run.paper_particles == load_scene("default").tool.particles
 
 
+def test_full_particle_count_is_the_default_and_the_cap_an_option():
+    paper = load_scene("fig11b")
+    args = rs.parse_args([])
+    assert args.max_particles == 0 and args.frames == 6 and args.gif_scenes == ["default"]
+    assert rs.reduced_scene(paper, args.max_particles or None, None).tool.particles == paper.tool.particles
+    quick = rs.parse_args(["--max-particles", "1000"])
+    assert rs.reduced_scene(paper, quick.max_particles or None, None).tool.particles == 1000
+
+
 def test_colour_mode_per_scene():
     assert rs.mode_for(load_scene("fig8")) is ColourMode.THICKNESS
     assert rs.mode_for(load_scene("fig12b")) is ColourMode.AIR_FLOW
@@ -83,18 +92,109 @@ def test_colour_mode_per_scene():
     assert rs.mode_for(load_scene("fig8"), rs.ModeChoice.INTERFERENCE) is ColourMode.INTERFERENCE
 
 
-def test_moments_spread_end_at_the_end_and_prefer_events():
-    snap = sphere_snapshot(rings=6, segments=8)
-    caps = [rs.Captured(0.1 * k, snap) for k in range(101)]
-    caps[37] = rs.Captured(caps[37].time_s, snap, rs.Event.PINCH_OFF)
-    run = rs.SceneRun(load_scene("default"), 3000, caps, gesture_end_s=8.0)
-    moments = rs.pick_moments(run, 4)
-    times = [m.time_s for m in moments]
-    assert len(moments) == 4 and times == sorted(times)
-    assert times[-1] == pytest.approx(10.0)
-    assert any(m.event is rs.Event.PINCH_OFF for m in moments)
-    assert max(times[:-1]) <= 8.0 + 1e-9     # the others lie in the gesture
-    assert len(rs.pick_moments(replace(run, captures=caps[:2]), 4)) == 2
+def _story(free_m: list[float], burst_at: int | None = None, new_film_at: int | None = None) -> list[rs.Features]:
+    """Synthetic run, one capture per 0.1 s: an attached film billowing most at 0.8 s, pinched off at 1.0 s, the
+    bubble then at the given distances from the wire; optionally a burst and a next film."""
+    feats = [rs.Features(0.1 * k, attached=1, bulge_m=0.01 + 0.04 * (k == 8), film_particles=3000)
+             for k in range(10)]
+    for k, gap in enumerate(free_m):
+        feats.append(rs.Features(1.0 + 0.1 * k, rs.Event.PINCH_OFF if k == 0 else rs.Event.NONE, bubbles=1,
+                                 free_m=gap))
+    if new_film_at is not None:
+        feats[new_film_at] = replace(feats[new_film_at], event=rs.Event.NEW_FILM, attached=1, film_particles=2400)
+        for k in range(new_film_at + 1, len(feats)):
+            feats[k] = replace(feats[k], attached=1, film_particles=2400)
+    if burst_at is not None:
+        for k, (droplets, left) in enumerate([(0, 2800), (300, 2000), (900, 1200), (1500, 100), (1600, 0)]):
+            if burst_at + k < len(feats):
+                feats[burst_at + k] = replace(feats[burst_at + k], event=rs.Event.BURST if k == 0 else rs.Event.NONE,
+                                              bursting=int(left > 0), droplets=droplets, bursting_particles=left)
+    return feats
+
+
+def test_story_shows_the_first_bubble_far_enough_from_the_wands():
+    feats = _story([0.0, 0.05, 0.12, 0.2, 0.31, 0.45, 0.6])
+    picks = rs.pick_story(feats, 6)
+    by_story = {p.story: p for p in picks}
+    assert feats[by_story[rs.Story.FREE].index].free_m == pytest.approx(0.31)   # the first >= FREE_GOAL_M
+    assert by_story[rs.Story.PINCH_OFF].index == 10 and feats[10].event is rs.Event.PINCH_OFF
+    assert by_story[rs.Story.BILLOW].index == 8                                 # the most billowing film
+    assert "31 cm" in by_story[rs.Story.FREE].note
+    indices = [p.index for p in picks]
+    assert indices == sorted(set(indices)) and len(picks) == 6                  # in time order, each once
+
+
+def test_story_falls_back_to_the_farthest_bubble_and_shows_none_stuck_on_the_wands():
+    near = rs.pick_story(_story([0.0, 0.05, 0.15, 0.12]), 6)
+    free = [p for p in near if p.story is rs.Story.FREE]
+    assert len(free) == 1 and free[0].index == 12                               # 0.15 m, the farthest
+    stuck = rs.pick_story(_story([0.0, 0.02, 0.05, 0.08]), 6)
+    assert not any(p.story is rs.Story.FREE for p in stuck)                     # never closer than FREE_MIN_M
+    assert rs.pick_story([], 4) == []
+
+
+def test_story_shows_the_burst_mid_way_and_the_next_smaller_film():
+    feats = _story([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0], burst_at=13, new_film_at=12)
+    by_story = {p.story: p for p in rs.pick_story(feats, 8)}
+    burst = by_story[rs.Story.BURST]
+    assert burst.index == 15 and "900 droplets" in burst.note                  # droplets x film left is largest
+    nxt = by_story[rs.Story.NEXT_FILM]
+    assert nxt.index > 12 and feats[nxt.index].time_s <= feats[12].time_s + rs.NEXT_FILM_SETTLE_S + 1e-9
+    assert "2,400 particles (first 3,000)" in nxt.note
+
+
+def test_story_without_events_spreads_over_the_run_and_drainage_ends_drained():
+    quiet = [rs.Features(0.5 * k, attached=1, bulge_m=0.01 * (k == 3)) for k in range(25)]
+    picks = rs.pick_story(quiet, 4)
+    times = [quiet[p.index].time_s for p in picks]
+    assert len(picks) == 4 and times == sorted(times)
+    assert min(np.diff(times)) >= 2.0                                           # spread, not bunched
+    assert times[-1] == pytest.approx(12.0) and quiet[picks[0].index].bulge_m > 0.0   # the end; the billow
+    quiet[-1] = replace(quiet[-1], film_particles=900, top_nm=612.4, bottom_nm=1004.0)
+    drained = rs.pick_story(quiet, 3, drainage=True)
+    assert drained[-1].index == len(quiet) - 1 and drained[-1].story is rs.Story.DRAINED
+    assert drained[-1].note == "top 612 nm, bottom 1004 nm"
+    assert len(rs.pick_story(quiet[:2], 4)) == 2
+
+
+def test_features_measure_a_bubble_away_from_the_wire():
+    film = disc_snapshot(radius=0.3, z=1.0)
+    bubble = sphere_snapshot(radius=0.2, rings=6, segments=8, centre=(0.0, 0.0, 0.3))
+    n = len(film.positions)
+    snap = replace(film, positions=np.vstack([film.positions, bubble.positions]).astype(np.float32),
+                   thickness=np.concatenate([film.thickness, bubble.thickness]),
+                   air_flow=np.zeros(n + len(bubble.positions), np.float32),
+                   triangles=np.vstack([film.triangles, bubble.triangles + n]).astype(np.uint32),
+                   film_offsets=np.array([0, n, n + len(bubble.positions)], np.uint32),
+                   film_states=np.array([0, 1], np.uint8))
+    f = rs.features(rs.Captured(2.0, snap))
+    assert (f.attached, f.bubbles, f.bursting, f.film_particles) == (1, 1, 0, n)
+    ring = np.asarray(film.wire, np.float64)
+    expected = np.min(np.linalg.norm(bubble.positions[:, None, :] - ring[None, :, :], axis=2))
+    assert f.free_m == pytest.approx(expected, rel=1e-6)
+    assert f.bulge_m == pytest.approx(0.0, abs=1e-6)                           # a flat film does not billow
+    assert (f.top_nm, f.bottom_nm) == (pytest.approx(300.0, rel=1e-3), pytest.approx(300.0, rel=1e-3))
+
+
+def test_contact_sheet_rows_and_kept_runs(small_run: rs.SceneRun, tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch):
+    moments = small_run.captures[:5]
+    picks = [rs.Pick(k, rs.Story.SPREAD) for k in range(5)]
+    sheet = rs.contact_sheet(small_run, moments, W, H, ColourMode.INTERFERENCE, picks=picks, columns=3)
+    assert sheet.shape == (rs.HEADER_PX + 2 * H + 4, 3 * W + 2 * 4, 3)
+    saved = tmp_path / "runs"
+    monkeypatch.setattr(rs, "run_scene", lambda scene, paper: small_run)
+    assert rs.obtain_run(small_run.scene, 3000, None, saved) is small_run
+    assert (saved / f"{small_run.scene.name}.pkl").is_file()
+
+    def no_simulation(scene, paper):
+        raise AssertionError("a kept run of the same scene must be reused")
+    monkeypatch.setattr(rs, "run_scene", no_simulation)
+    kept = rs.obtain_run(small_run.scene, 3000, saved, None)
+    assert [c.time_s for c in kept.captures] == [c.time_s for c in small_run.captures]
+    other = rs.reduced_scene(small_run.scene, 100, None)
+    monkeypatch.setattr(rs, "run_scene", lambda scene, paper: rs.SceneRun(scene, paper))
+    assert rs.obtain_run(other, 3000, saved, None).scene.tool.particles == 100   # other settings: simulated
 
 
 def test_auto_camera_frames_the_film():
@@ -165,16 +265,19 @@ def test_stick_is_opaque_in_front_and_seen_through_the_film_behind():
 
 
 def test_overview_moment_is_the_most_telling_one():
-    from bubble_ros.render.demo import disc_snapshot
 
     flat, round_ = disc_snapshot(), sphere_snapshot(rings=6, segments=8)
     windy = replace(flat, air_flow=np.full(len(flat.positions), 2.0, np.float32))
     moments = [rs.Captured(1.0, flat), rs.Captured(2.0, round_), rs.Captured(3.0, windy)]
-    assert rs.hero(moments).time_s == 2.0                              # the most deformed film
-    assert rs.hero(moments, ColourMode.AIR_FLOW).time_s == 3.0          # the strongest air flow
-    assert rs.hero(moments, ColourMode.THICKNESS).time_s == 3.0         # drainage: the latest
+    assert rs.hero(moments) == 1                                       # the most deformed film
+    assert rs.hero(moments, ColourMode.AIR_FLOW) == 2                  # the strongest air flow
+    assert rs.hero(moments, ColourMode.THICKNESS) == 2                 # drainage: the latest
     burst = [rs.Captured(0.5, flat, rs.Event.BURST), *moments]
-    assert rs.hero(burst).event is rs.Event.BURST
+    assert rs.hero(burst) == 0
+    picks = [rs.Pick(0, rs.Story.BURST), rs.Pick(1, rs.Story.BILLOW), rs.Pick(2, rs.Story.FREE),
+             rs.Pick(3, rs.Story.SPREAD)]
+    assert rs.hero(burst, picks=picks) == 2                             # a free bubble first
+    assert rs.hero(burst, picks=picks, burst_first=True) == 0           # ... unless the scene is about bursting
 
 
 def test_visitor_silhouette_is_opt_in_and_stands_behind_the_film(small_run: rs.SceneRun):

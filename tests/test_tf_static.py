@@ -16,9 +16,10 @@ from scipy.spatial.transform import Rotation as SciRotation
 
 from bubble_ros.io import messages as conv
 from bubble_ros.io.bags import BagWriter, default_typestore
+from bubble_ros.io.frames import pose_of
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.runner import spin_until
-from bubble_ros.nodes.tf_static import PoseSource, pose_of
+from bubble_ros.nodes.tf_static import PoseSource
 from bubble_ros.viz.scene import CameraPose
 from conftest import REPO
 from test_rerun_scene import TRACKED, TRUTH, _latest_static
@@ -219,3 +220,133 @@ def test_an_offer_rclpy_cannot_make_falls_back():
     assert offer_for_topic([unknown], qos.MESH_QOS) == (qos.MESH_QOS, OfferSource.UNUSABLE)
     assert offer_for_topic([], qos.MESH_QOS) == (qos.MESH_QOS, OfferSource.NONE_RECORDED)
     assert offer_for_topic([recorded, recorded], qos.MESH_QOS) == (qos.LATCHED_QOS, OfferSource.RECORDED)
+
+
+# --- a chain of static transforms -----------------------------------------------------------------------
+
+# A camera driver's own static tree below the stabilizer's camera frame (the Azure Kinect driver publishes
+# camera_base → depth_camera_link, and its body markers are in depth_camera_link).
+DRIVER_T = (0.0, -0.032, 0.0019)
+DRIVER_Q = tuple(float(v) for v in SciRotation.from_euler("xyz", [-0.1, 0.02, 0.3]).as_quat())
+
+
+def _composed(points: np.ndarray) -> np.ndarray:
+    """world ← camera_base ← depth_camera_link applied by hand, one transform after the other."""
+    inner = points @ SciRotation.from_quat(DRIVER_Q).as_matrix().T + DRIVER_T
+    return inner @ SciRotation.from_quat(QUATERNION).as_matrix().T + TRANSLATION
+
+
+def test_static_frames_compose_a_chain_and_say_when_they_cannot_link():
+    """parent→child transforms compose to the frame asked for; a missing link, a cycle or a transform to its
+    own frame give no pose; the newest transform of a child replaces the old one (tf2's buffer)."""
+    from bubble_ros.io.frames import StaticFrames
+
+    frames = StaticFrames()
+    assert frames.pose("world", "world") is not None and frames.pose("world", "depth_camera_link") is None
+    frames.add(_transform("camera_base", "depth_camera_link", DRIVER_T, DRIVER_Q))
+    assert frames.pose("world", "depth_camera_link") is None  # camera_base not linked to the world yet
+    frames.add(_transform("/world", "camera_base", (9.0, 9.0, 9.0), (0.0, 0.0, 0.0, 1.0)))
+    frames.add(_transform("world", "camera_base", TRANSLATION, QUATERNION))  # replaces the one above
+    pose = frames.pose("world", "/depth_camera_link")
+    points = np.array([[0.1, 0.2, 2.5], [-0.4, 1.1, 3.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_allclose(points @ pose.rotation.T + pose.translation, _composed(points), atol=1e-12)
+    assert frames.pose("camera_base", "world") is None  # the world is not below the camera
+
+    refused = frames.add_all([_transform("lidar", "lidar", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)),
+                              _transform("world", "mast", (0.0, 0.0, np.nan), (0.0, 0.0, 0.0, 1.0)),
+                              _transform("depth_camera_link", "world", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))])
+    assert len(refused) == 2 and len(frames) == 3  # the third is kept: it closes a cycle
+    assert frames.pose("base_link", "depth_camera_link") is None  # depth → camera_base → world → depth …: ends
+    np.testing.assert_allclose(frames.pose("world", "depth_camera_link").translation, pose.translation, atol=1e-12)
+
+
+def test_the_visualizer_places_skeletons_of_a_drivers_frame_through_the_chain(context, tmp_path):
+    """Two broadcasters (the stabilizer's world→camera_base, a driver's camera_base→depth_camera_link): once
+    skeletons arrive in depth_camera_link, world/camera is the composition, and a later link change moves it."""
+    from tf2_msgs.msg import TFMessage
+
+    from bubble_ros.input.synthetic import Gesture, SyntheticSource
+    from bubble_ros.nodes.visualizer import VisualizerNode
+
+    visualizer = VisualizerNode(context=context, parameter_overrides=[
+        Parameter("rrd_path", value=str(tmp_path / "chain.rrd")), Parameter("rrd_naming", value="exact"),
+        Parameter("camera_frame_id", value="camera_base")])
+    tf = visualizer.camera_tf
+    tf.on_tf_static(TFMessage(transforms=[_transform("world", "camera_base", TRANSLATION, QUATERNION)]))
+    assert tf.source is PoseSource.TF_STATIC and tf.counters["tf_applied"] == 1
+    np.testing.assert_allclose(visualizer.logger.camera.translation, TRANSLATION, atol=1e-12)
+
+    frame = next(iter(SyntheticSource(Gesture.STRAIGHT, seed=3, duration_s=0.1))).truth
+    visualizer.on_skeleton(conv.skeleton_to_msg(frame, "depth_camera_link"))
+    assert tf.counters["tf_applied"] == 1  # no link to depth_camera_link yet: the camera_base pose stays
+    tf.on_tf_static(TFMessage(transforms=[_transform("camera_base", "depth_camera_link", DRIVER_T, DRIVER_Q)]))
+    assert tf.counters["tf_applied"] == 2 and tf.frames.target == "depth_camera_link"
+    points = np.array([[0.1, 0.2, 2.5], [-0.4, 1.1, 3.0]])
+    np.testing.assert_allclose(visualizer.logger.camera.to_world(points), _composed(points), atol=1e-9)
+    visualizer.on_skeleton(conv.skeleton_to_msg(frame, "depth_camera_link"))  # the same frame again: nothing
+    tf.on_tf_static(TFMessage(transforms=[_transform("camera_base", "depth_camera_link", DRIVER_T, DRIVER_Q)]))
+    assert tf.counters["tf_applied"] == 2 and tf.counters["tf_rejected"] == 0
+    visualizer.destroy_node()
+
+
+def test_a_recorded_bag_replays_tf_static_latched_and_places_the_skeleton(context, tmp_path):
+    """The recorder records /tf_static by default with the stabilizer's transient-local offer; the player
+    offers it latched, so a visualizer started after the bag was played still gets the camera pose; and
+    bubble_bag_to_rrd's conversion places the skeletons from the same transform."""
+    from bubble_ros.io.bags import BagReader
+    from bubble_ros.nodes.bag_player import BagPlayerNode
+    from bubble_ros.nodes.bag_recorder import DEFAULT_TOPICS, BagRecorderNode
+    from bubble_ros.nodes.stabilizer import StabilizerNode
+    from bubble_ros.nodes.visualizer import VisualizerNode
+    from bubble_ros.viz.from_bag import bag_to_rerun
+    from bubble_ros.viz.rerun_logger import RerunLogger, RerunOptions
+
+    assert qos.TF_STATIC in DEFAULT_TOPICS
+    bag = tmp_path / "tf_bag"
+    stabilizer = StabilizerNode(context=context, parameter_overrides=CAMERA_PARAMS)
+    recorder = BagRecorderNode(context=context, parameter_overrides=[Parameter("output", value=str(bag))])
+    written: list[str] = []
+    record = recorder.on_message
+    recorder.on_message = lambda topic, raw: (written.append(topic), record(topic, raw))[1]  # what it records
+    executor = _executor(context, stabilizer, recorder)
+    assert spin_until(executor, lambda: qos.TF_STATIC in written, 20.0), recorder.get_topic_names_and_types()
+    executor.remove_node(recorder)
+    recorder.destroy_node()  # closes the bag
+    stabilizer.destroy_node()
+    executor.shutdown()
+
+    reader = BagReader(bag)
+    (offer,) = reader.offered_qos()[qos.TF_STATIC]
+    assert offer.durability.name == "TRANSIENT_LOCAL" and offer.reliability.name == "RELIABLE"
+
+    player = BagPlayerNode(context=context, parameter_overrides=[
+        Parameter("bag", value=str(bag)), Parameter("topics", value=[qos.TF_STATIC]),
+        Parameter("wait_for_subscribers_s", value=0.0)])
+    executor = _executor(context, player)
+    assert spin_until(executor, player.finished, 20.0)  # played before anyone listens
+    assert player.publishers_by_topic[qos.TF_STATIC].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    visualizer = VisualizerNode(context=context, parameter_overrides=[
+        Parameter("rrd_path", value=str(tmp_path / "late.rrd")), Parameter("rrd_naming", value="exact")])
+    executor.add_node(visualizer)
+    assert spin_until(executor, lambda: visualizer.camera_tf.source is PoseSource.TF_STATIC, 20.0)
+    np.testing.assert_allclose(visualizer.logger.camera.translation, TRANSLATION, atol=1e-12)
+    visualizer.destroy_node()
+    player.destroy_node()
+
+    logger = RerunLogger(RerunOptions(rrd_path=tmp_path / "converted.rrd"))
+    counters = bag_to_rerun(bag, logger)
+    logger.close()
+    assert counters["tf_applied"] == 1 and counters["tf_rejected"] == 0, counters
+    np.testing.assert_allclose(logger.camera.translation, TRANSLATION, atol=1e-12)
+
+
+
+def test_tf_static_plays_latched_deep_enough_for_every_recorded_broadcaster():
+    from bubble_ros.nodes.bag_player import keep_every_static_transform
+
+    played = keep_every_static_transform(qos.TF_STATIC_PUB_QOS, 3)  # three broadcasters' latched messages
+    assert played.depth == 3 and played.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert played.reliability == qos.TF_STATIC_PUB_QOS.reliability and qos.TF_STATIC_PUB_QOS.depth == 1
+    assert keep_every_static_transform(qos.TF_STATIC_PUB_QOS, 10_000).depth == qos.TF_STATIC_QOS.depth
+    assert keep_every_static_transform(qos.TF_STATIC_PUB_QOS, 1) is qos.TF_STATIC_PUB_QOS
+    assert keep_every_static_transform(qos.MESH_QOS, 50) is qos.MESH_QOS  # volatile: nothing to keep

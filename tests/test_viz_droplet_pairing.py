@@ -7,10 +7,25 @@ import numpy as np
 import pytest
 
 from bubble_ros.render.demo import sphere_snapshot
-from bubble_ros.viz.pairing import StampPairing
+from bubble_ros.viz.pairing import Generations, StampPairing
 
 FRAME_NS = 20_000_000
 T0 = 10**9
+
+
+def test_generations_keep_the_newest_few_and_a_repeat_becomes_the_newest():
+    """The visualizer's and the bag conversion's topologies: a stale generation arriving late evicts only the
+    oldest, never the current; a repeat replaces its entry."""
+    kept: Generations[str] = Generations(keep=2)
+    assert kept.newest() is None and kept.get(1) is None
+    kept.put(1, "g1")
+    kept.put(2, "g2")
+    kept.put(1, "g1 again")  # a repeat of 1: now the newest, 2 stays
+    assert (kept.newest(), kept.get(2), len(kept)) == ("g1 again", "g2", 2)
+    kept.put(7, "g7")  # pushes out the oldest arrival (2)
+    assert kept.get(2) is None and kept.get(1) == "g1 again" and kept.newest() == "g7"
+    with pytest.raises(ValueError):
+        Generations(keep=0)
 
 
 def test_pairing_matches_droplets_before_and_after_their_mesh_and_counts_the_rest():

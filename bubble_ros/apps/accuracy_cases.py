@@ -19,6 +19,7 @@ from scipy.spatial import Delaunay
 from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.params import Physics
 
 RHO_WATER = 1000.0            # kg/m³
 RHO_AIR = 1.2                 # kg/m³ (as core.inertia.AIR_DENSITY)
@@ -26,7 +27,7 @@ GAMMA = 0.03                  # N/m per surface; film tension 2γ
 J01 = 2.4048                  # first zero of J0
 CATENOID_X0 = 1.19968         # x0 tanh x0 = 1
 CATENOID_COLLAPSE = 2.0 * CATENOID_X0 / math.cosh(CATENOID_X0)   # h/R = 1.32549: no catenoid beyond
-GRAVITY = 9.81                # m/s²
+GRAVITY = abs(Physics().g[2])   # m/s², the simulator's physics.g
 
 
 # ------------------------------------------------------------------------------------------ closed forms

@@ -42,6 +42,7 @@ from bubble_ros.core.geometry import voronoi_areas
 from bubble_ros.core.inertia import air_loaded_inv_mass
 from bubble_ros.core.integrate import DEFAULT_MAX_SUBSTEPS, Integrator, advance_frame
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.params import Physics
 
 FRAME_DT = 0.02
 REPO = Path(__file__).resolve().parents[2]
@@ -191,7 +192,7 @@ def surface_effect(cfg: Config, model: Model):
     if cfg.surface is Surface.SPRINGS_HALF:
         return st.build({"bound": cfg.bound.value, "rest_fraction": 0.5}, model)
     form = "exact" if cfg.surface is Surface.AREA_EXACT else "frozen_cotangent"
-    return area_tension.build({"gamma": ac.GAMMA, "form": form}, model)
+    return area_tension.build({"form": form}, model, Physics(gamma=ac.GAMMA))
 
 
 @dataclass
@@ -366,8 +367,8 @@ def case_young_laplace(cfg: Config, quick: bool) -> Point:
     state.film_state[:] = FilmState.BUBBLE
     state.film_volume0[:] = 4.0 / 3.0 * math.pi * BUBBLE_RADIUS ** 3
     state.x *= 1.0 + 0.01 * np.random.default_rng(0).standard_normal((len(x), 1))   # a 1 % radial dent
-    pressure = air_pressure.build({"form": "physical", "gamma": ac.GAMMA, "atmospheric_pressure": ATMOSPHERE_PA},
-                                  model)
+    pressure = air_pressure.build({"form": "physical", "atmospheric_pressure": ATMOSPHERE_PA}, model,
+                                  Physics(gamma=ac.GAMMA))
     effects = [surface_effect(cfg, model), pressure, ac.LinearDamping(STATIC_DAMPING)]
     sim_s = 0.4 if quick else 0.6
     frames = int(round(sim_s / FRAME_DT))
@@ -401,17 +402,17 @@ def case_taylor_culick(cfg: Config, quick: bool) -> Point:
     """Burst front on the simulator's own film mesh (tools.build_film_model) ignited at the centre; speed per
     direction (0–105° by 15°) against √(2γ/(ρe)); error = the worst direction. `substeps` per 20 ms frame."""
     model, state, centre, axes = copy.deepcopy(_tc_film(cfg.resolution))
-    effect = bursting.build({"gamma": ac.GAMMA, "spawn_droplets": False}, model)
+    effect = bursting.build({"spawn_droplets": False}, model, Physics(gamma=ac.GAMMA))
     x = state.x.copy()
     start = int(np.argmin(np.linalg.norm(x - centre, axis=1)))
-    effect.ignite(np.array([start]), 0.0)
+    bursting.ignite(state, np.array([start]), 0.0)
     v = ac.taylor_culick(ac.GAMMA, TC_THICKNESS)
     arrival = np.full(model.n_particles, np.inf)
     alive = state.alive.copy()
 
     def record(_: int) -> bool:
         died = alive & ~state.alive
-        arrival[died] = effect.ignite_time[died]
+        arrival[died] = state.burst_ignite[died]
         alive[:] = state.alive
         return not state.alive.any()
 
@@ -470,7 +471,8 @@ def case_plausibility(cfg: Config, quick: bool) -> Point:
     if model is SurfaceModel.AREA and cfg.air_mass:
         model = SurfaceModel.AREA_AIR_MASS
     scene = with_surface(prepare_scene("default", HardCase.SWEEP, particles=cfg.resolution), model)
-    effects = {k: (dict(v, bound=cfg.bound.value) if k == "surface_tension" else v) for k, v in scene.effects.items()}
+    effects = {k: (dataclasses.replace(v, bound=cfg.bound) if k == "surface_tension" else v)
+               for k, v in scene.effects.items()}
     method = "semi_implicit" if cfg.stepper is Stepper.SEMI else "implicit"
     spec = from_mapping(IntegratorSpec, {"method": method, "safety": cfg.safety, "max_substeps": cfg.max_substeps,
                                          "implicit_substeps": 4 if cfg.stepper is Stepper.IMPLICIT_4 else 1},

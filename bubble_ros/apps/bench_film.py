@@ -412,8 +412,17 @@ def bench_size(n_target: int, repeats: int, quick: bool) -> Row:
                         (*csr, m.ring_rest.astype(np.float32), p.E.astype(np.float32)),
                         (np.float32(KD), p.inv_mass.astype(np.float32), np.float32(H)))
 
-    model, _ = disc_model_state(p)
+    model, disc_state = disc_model_state(p)
     g = np.empty((model.n_springs, 5))
+    if spring_b is not None:
+        st = importlib.import_module("bubble_ros.core.effects.surface_tension")
+        terms, f_film = np.zeros((model.n_springs, st.SPRING_TERMS)), np.zeros_like(p.x0)
+
+        def b_film() -> None:       # the shipped film pass: each spring's root once, then the per-vertex gather
+            st.film_spring_forces(p.x0, p.v0, model, model.rest_length, disc_state.thickness, disc_state.film_age,
+                                  12.3, 10.0, KD, terms, f_film)
+
+        timer.add("numba: film_spring_forces", b_film)
 
     def split_kernel(x, v, *rest):  # noqa: ANN001, ANN002
         split_spring_pass(x, v, model.spring_i, model.spring_j, model.rest_length, g)
@@ -537,6 +546,74 @@ def scene_control(scene: object, t: float) -> Control:
     return Control(left=left0 + dy, right=right0 + dy, left_velocity=vy, right_velocity=vy.copy())
 
 
+def bench_spawn(only: set[str] | None = None, repeats: int = 3) -> list[str]:
+    """Seconds to mesh each scene's first film at its Table 1 count (`tools.film_mesh`, what every respawn
+    runs), as shipped (`tools._locate`) and with scipy's directed walk (`find_simplex`) for all the lifted points,
+    the step that froze the simulator for seconds at new films in a profile (its cost varies by orders of
+    magnitude between runs on the same points). Median of `repeats`."""
+    from bubble_ros.core import tools
+    from bubble_ros.core.scene import available_scenes, load_scene
+
+    shipped = tools._locate
+
+    def walk(tri, query):  # noqa: ANN001, ANN202 - the code before: scipy's walk for every point
+        return tri.find_simplex(query)
+
+    def timed(wire: np.ndarray, n: int, locate: Callable) -> float:
+        tools._locate = locate
+        try:
+            samples = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                tools.film_mesh(wire, n)
+                samples.append(time.perf_counter() - t0)
+            return float(np.median(samples))
+        finally:
+            tools._locate = shipped
+
+    out = ["| scene | wire | particles | mesh a new film (shipped) | with the directed walk | × faster |",
+           "|---|---|---:|---:|---:|---:|"]
+    for name in available_scenes():
+        if only and name not in only:
+            continue
+        scene = load_scene(name)
+        n = int(scene.tool.particles)
+        wires = [("start", np.ascontiguousarray(tools.make_wire(scene.tool).points))]
+        respawn = _respawn_wire(scene) if name == "default" else None
+        if respawn is not None:
+            wires.append(("first respawn", respawn))
+        for label, wire in wires:
+            a, b = timed(wire, n, shipped), timed(wire, n, walk)
+            out.append(f"| {name} | {label} | {n} | {a * 1e3:.0f} ms | {b * 1e3:.0f} ms | {b / a:.0f}× |")
+    return out
+
+
+def _respawn_wire(scene: object) -> np.ndarray | None:
+    """The wire the scene's own visitor has when its second film is meshed (after the first pinch-off)."""
+    from bubble_ros.apps.render_scenes import wand_controls
+    from bubble_ros.core import simulation, tools
+    from bubble_ros.core.driver import SimulationDriver
+
+    wires: list[np.ndarray] = []
+    meshed = tools.film_mesh
+
+    def recording(wire: np.ndarray, n_target: int) -> tools.FilmMesh:
+        wires.append(np.array(wire))
+        return meshed(wire, n_target)
+
+    tools.film_mesh = recording      # build_film_model looks it up at call time
+    try:
+        sim = simulation.Simulation(scene)  # type: ignore[arg-type]
+        driver = SimulationDriver(sim)
+        for stamp, ctl, _ in wand_controls(scene):  # type: ignore[arg-type]
+            driver.on_control(stamp, ctl)
+            if len(wires) >= 2:
+                return wires[1]
+    finally:
+        tools.film_mesh = meshed
+    return None
+
+
 def bench_scenes(frames: int, only: set[str] | None = None) -> tuple[list[str], list[str]]:
     """Per shipped scene: particles, substeps per frame, real-time factor with all its effects on."""
     try:
@@ -630,7 +707,8 @@ def format_tables(rows: list[Row], bw_dram: float, bw_ws: dict[int, float]) -> l
             f"| {f'{e_nb:.0e}' if e_nb is not None else 'n/a'} |"
         )
     out.append("")
-    names = ["numba: zero f", "numba: spring_forces", "numba: symplectic_euler", "warp", "B + recip spring",
+    names = ["numba: zero f", "numba: spring_forces", "numba: film_spring_forces", "numba: symplectic_euler", "warp",
+             "B + recip spring",
              "fused f64", "fused f64 1 thread", "split f64", "fused f32"]
     out.append("| particles | " + " | ".join(names) + " |")
     out.append("|---:|" + "---:|" * len(names))
@@ -719,8 +797,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--repeats", type=int, default=None, help="interleaved repeats per size (default 9, quick 3)")
     ap.add_argument("--scene-frames", type=int, default=None, help="frames per scene (default 25, quick 5)")
     ap.add_argument("--sections", default="sizes,effects",
-                    help="which tables to print (sizes,effects; 'scenes' too on request: bubble_scene_survey "
-                         "is the scene benchmark)")
+                    help="which tables to print (sizes,effects; 'scenes' and 'spawn' (new-film meshing) too on "
+                         "request: bubble_scene_survey is the scene benchmark)")
     ap.add_argument("--scenes", default="", help="comma-separated scene names (default: all shipped)")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
     ap.add_argument("--write-doc", action="store_true", help="replace the generated block of docs/speed.md")
@@ -746,6 +824,11 @@ def main(argv: list[str] | None = None) -> None:
         say("")
     if "effects" in sections:
         section_effects(sizes, repeats, args.quick, say)
+        say("")
+    if "spawn" in sections:
+        say("Meshing a new film (tools.film_mesh on each scene's starting wire, median of 3):")
+        for line in bench_spawn(set(filter(None, args.scenes.split(",")))):
+            say(line)
         say("")
     if "scenes" in sections:
         say(f"Shipped scenes, {frames} frames each, blowing stroke (both wands ±0.2 m in y at 0.5 Hz), "

@@ -4,7 +4,12 @@ Per scene it sweeps both wands along the film normal at each --speeds value, and
 the other hard cases of core.hard_cases (teleport, flick, figure_eight, crossing, pull_apart, lost,
 bad_values, blow_and_close_loop). The ratio is p99 film speed / (fastest wand or wire speed of the trailing
 0.5 s + 9.81 m/s² × min(age of the oldest film, 0.2 s)), after the first 0.2 s.
-Run: `bench_plausibility [--scene default fig10a] [--particles N] [--speeds 0.25 0.5 1 2] [--cases all] [--quick]`.
+With --gestures it runs each scene's own synthetic visitor instead (noisy skeleton → hand pipeline → wands,
+frames due by stamp as the simulator node steps them) and compares the film with the visitor's true hands:
+ratio = p99 film speed / (fastest true wrist of the trailing 0.5 s + the same gravity allowance). A wire that
+whips because the tracking jumped shows here, where the wand-speed ratio would count the whip as a push.
+Run: `bench_plausibility [--scene default fig10a] [--particles N] [--speeds 0.25 0.5 1 2] [--cases all] [--quick]`
+or `bench_plausibility --gestures [--scene all] [--particles N] [--seconds S]`.
 """
 from __future__ import annotations
 
@@ -13,9 +18,17 @@ import os
 import shlex
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.hard_cases import (
+    GRAVITY_CAP_S,
+    GRAVITY_MS2,
+    SETTLE_S,
+    SPEED_FLOOR,
+    TRAILING_S,
     CaseReport,
     HardCase,
     SurfaceModel,
@@ -24,8 +37,10 @@ from bubble_ros.core.hard_cases import (
     run_case,
     with_surface,
 )
-from bubble_ros.core.scene import Scene
+from bubble_ros.core.model import Control
+from bubble_ros.core.scene import Scene, available_scenes, load_scene
 from bubble_ros.core.simulation import Simulation
+from bubble_ros.input.skeleton import JOINT_INDEX
 
 QUICK_PARTICLES = 600
 QUICK_DURATION_S = 1.0
@@ -82,6 +97,118 @@ def run_one(scene: str | Scene, case: HardCase, particles: int | None, *, speed:
         close()
 
 
+@dataclass
+class GestureReport:
+    """A scene's own gesture: the case report plus the film against the visitor's true hands."""
+
+    report: CaseReport
+    hand_speed: np.ndarray          # (frames,) m/s, fastest true wrist over the frame
+    hand_ratio: np.ndarray          # (frames,) p99 film speed / (trailing true-hand max + gravity allowance)
+
+    @property
+    def hand_speed_max(self) -> float:
+        return float(self.hand_speed.max(initial=0.0))
+
+    def hand_ratio_max(self, settle_s: float = SETTLE_S) -> tuple[float, float]:
+        """(max ratio after settle_s, its time)."""
+        t = self.report.records.arrays()["time"]
+        late = t > settle_s + 1e-9
+        if not late.any():
+            return 0.0, 0.0
+        k = int(np.argmax(np.where(late, self.hand_ratio, -np.inf)))
+        return float(self.hand_ratio[k]), float(t[k])
+
+    frame_dt: float = 0.02
+
+    HEADER = ("scene", "gesture", "N", "frames", "true hand m/s", "wand m/s", "p99 m/s", "max m/s",
+              "ratio to hand", "at s", "stretch", "bubbles", "bursts", "guards", "finite", "substeps/frame",
+              "real time ×")
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second over the whole gesture (pinch-offs and bursts included)."""
+        return self.report.frames * self.frame_dt / max(self.report.wall_s, 1e-9)
+
+    def wand_speed_max(self, settle_s: float = SETTLE_S) -> float:
+        """Fastest wand or wire after settle_s (the first frame seats the wire from the tool's start pose)."""
+        r = self.report.records.arrays()
+        return float(np.max(r["wand_speed"][r["time"] > settle_s + 1e-9], initial=0.0))
+
+    def row(self) -> str:
+        r = self.report
+        ratio, when = self.hand_ratio_max()
+        guards = ",".join(f"{k}={v}" for k, v in sorted(r.guards.items()) if v) or "0"
+        return " | ".join((r.scene, r.case, str(r.particles), str(r.frames), f"{self.hand_speed_max:.2f}",
+                           f"{self.wand_speed_max():.2f}", f"{r.p99_speed_max:.3g}", f"{r.max_speed_max:.3g}",
+                           f"{ratio:.3g}", f"{when:.2f}", f"{r.stretch_max:.3g}", str(r.bubbles), str(r.bursts),
+                           guards, "yes" if r.all_finite else "NO",
+                           f"{np.mean(r.records.substeps) if r.records.substeps else 0.0:.1f}",
+                           f"{self.real_time_factor:.2f}"))
+
+
+def gesture_frames(scene: Scene) -> tuple[list[Control], np.ndarray]:
+    """The scene's gesture through the hand pipeline as per-frame Controls (each estimate steps the frames due
+    by its stamp, as SimulationDriver does) and the fastest true wrist speed (m/s) of each frame."""
+    from bubble_ros.apps.render_scenes import wand_controls
+
+    frame_ns = int(round(scene.frame_dt * 1e9))
+    wrists = [JOINT_INDEX["wrist_left"], JOINT_INDEX["wrist_right"]]
+    controls: list[Control] = []
+    speeds: list[float] = []
+    origin: int | None = None
+    last: tuple[int, np.ndarray] | None = None
+    for stamp, ctl, body in wand_controls(scene):
+        hand = 0.0
+        if last is not None and stamp > last[0]:
+            hand = float(np.linalg.norm(body[wrists] - last[1], axis=1).max()) / ((stamp - last[0]) * 1e-9)
+        last = (stamp, body[wrists].copy())
+        if origin is None:
+            origin = stamp
+            continue
+        due = (stamp - origin) // frame_ns - len(controls)
+        controls += [ctl] * int(max(due, 0))
+        speeds += [hand] * int(max(due, 0))
+    return controls, np.asarray(speeds)
+
+
+def run_gesture(scene_name: str, particles: int | None = None, seconds: float | None = None) -> GestureReport:
+    """Run the scene's own gesture (optionally shortened, at another particle count) and measure it."""
+    scene = load_scene(scene_name)
+    if particles:
+        scene = replace(scene, tool=replace(scene.tool, particles=int(particles)))
+    if seconds:
+        scene = replace(scene, input=replace(scene.input, duration_s=float(seconds)))
+    controls, hand = gesture_frames(scene)
+    gesture = scene.input.source.value
+    tick, close = _progress(len(controls), f"{scene_name} {gesture}")
+    try:
+        rep = run_case(Simulation(scene), controls, frame_dt=scene.frame_dt, case=gesture,
+                       on_frame=tick)
+    finally:
+        close()
+    r = rep.records.arrays()
+    n = r["time"].shape[0]
+    window = max(int(round(TRAILING_S / scene.frame_dt)), 1)
+    trailing = np.array([hand[max(0, k - window + 1):k + 1].max() for k in range(n)])
+    age = np.minimum(r["time"], GRAVITY_CAP_S)           # the first film is as old as the run
+    allowance = np.maximum(trailing + GRAVITY_MS2 * age, SPEED_FLOOR)
+    return GestureReport(rep, hand[:n], r["p99_speed"] / allowance, scene.frame_dt)
+
+
+def main_gestures(scenes: list[str], particles: int | None, seconds: float | None) -> int:
+    """One row per scene's own gesture."""
+    names = available_scenes() if scenes == ["all"] else scenes
+    print("| " + " | ".join(GestureReport.HEADER) + " |")
+    print("|" + "---|" * len(GestureReport.HEADER))
+    for name in names:
+        try:
+            print("| " + run_gesture(name, particles, seconds).row() + " |", flush=True)
+        except FilmError as exc:
+            print(f"| {name} | error: {str(exc).splitlines()[0][:200]} |", flush=True)
+            return 1
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the load average, the command line and one table row per scene and case."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -103,6 +230,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="surface tension model (default springs, as shipped)")
     ap.add_argument("--quick", action="store_true",
                     help="fewer particles, 1 s sweeps, shorter figure-eight (4 s) and blow loop (15 s)")
+    ap.add_argument("--gestures", action="store_true",
+                    help="run each scene's own visitor gesture through the hand pipeline instead ('--scene all')")
+    ap.add_argument("--seconds", type=float, default=None, help="with --gestures: gesture seconds (default the "
+                                                                "scene's)")
     args = ap.parse_args(argv)
     if args.threads:
         import numba
@@ -113,6 +244,15 @@ def main(argv: list[str] | None = None) -> int:
     cmd = "bench_plausibility " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     print(f"load average at start {_loadavg()}")
     print(f"command: {cmd}")
+    if args.gestures:
+        print(f"particles: {particles if particles is not None else 'scene default'}; each scene's own gesture "
+              "through the hand pipeline; ratio to hand = p99 film speed / (trailing 0.5 s true-wrist max + "
+              "9.81 × min(t, 0.2 s)), after 0.2 s")
+        print("")
+        status = main_gestures(args.scene, particles, args.seconds)
+        print("")
+        print(f"load average at end {_loadavg()}")
+        return status
     print(f"particles: {particles if particles is not None else 'scene default'}; sweeps {sweep_s:g} s"
           f"{' out and back' if args.back_and_forth else ''}; ratio = p99 film speed / "
           "(trailing 0.5 s wand or wire max + 9.81 × min(oldest film age, 0.2 s)), after 0.2 s; "

@@ -148,8 +148,8 @@ def replay_messages(pipeline: ReplayPipeline, skeletons: Iterable[BagMessage]) -
 _NODE_ONLY = tuple(p.name for p in (*STABILIZER_PARAMS, *BROADCASTER_PARAMS))
 
 
-def _configs(params_dir: Path) -> tuple[StabilizerConfig, BodySelectorConfig, HoldConfig, float]:
-    """The stabilizer node's configs (and max_rate_hz) from its params file, so offline matches live."""
+def _configs(params_dir: Path) -> tuple[StabilizerConfig, BodySelectorConfig, HoldConfig, float, str]:
+    """The stabilizer node's configs (and max_rate_hz, frame_id) from its params file, so offline matches live."""
     values = read_ros_params(params_dir / "stabilizer.yaml", "stabilizer")
     bodies = values.pop("bodies", {})
     node = {key: values.pop(key) for key in _NODE_ONLY if key in values}
@@ -157,7 +157,9 @@ def _configs(params_dir: Path) -> tuple[StabilizerConfig, BodySelectorConfig, Ho
     max_rate_hz = float(node.get("max_rate_hz", 60.0))
     if not 1.0 <= max_rate_hz <= 240.0:
         raise InputError(f"max_rate_hz must be in [1.0, 240.0], got {max_rate_hz}")
-    return build_config(StabilizerConfig, values), build_config(BodySelectorConfig, bodies), hold, max_rate_hz
+    frame_id = str(node.get("frame_id", "world"))  # the wands' (and so the film's) frame, as live
+    return (build_config(StabilizerConfig, values), build_config(BodySelectorConfig, bodies), hold, max_rate_hz,
+            frame_id)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -197,8 +199,8 @@ def replay(args: argparse.Namespace) -> int:
         return 2
     if torn:
         print(f"warning: {source} is {reader.truncation()}; replaying what was recovered", file=sys.stderr)
-    stabilizer, bodies, hold, max_rate_hz = _configs(Path(args.params_dir))
-    pipeline = ReplayPipeline(args.scene, stabilizer, bodies, hold, max_rate_hz)
+    stabilizer, bodies, hold, max_rate_hz, frame_id = _configs(Path(args.params_dir))
+    pipeline = ReplayPipeline(args.scene, stabilizer, bodies, hold, max_rate_hz, frame_id)
     driver = pipeline.driver
     assert driver is not None  # a scene was given
     logger = None

@@ -19,6 +19,7 @@ import yaml
 
 from bubble_ros.apps.processes import node_command
 from bubble_ros.config import flatten_mapping
+from bubble_ros.core.params import check_fields, check_range, parse_enum, ranged
 
 
 class InstallationError(Exception):
@@ -38,16 +39,14 @@ class BackoffConfig:
     """Delay before restart k of a failing child: initial_s * factor**(k-1), at most max_s; a child that ran
     stable_after_s counts as healthy again (the next failure restarts after initial_s)."""
 
-    initial_s: float = 0.5
-    factor: float = 2.0
-    max_s: float = 30.0
-    stable_after_s: float = 30.0
+    initial_s: float = ranged(0.5, 0.0, 3600.0, "Delay before the first restart of a failing child, s")
+    factor: float = ranged(2.0, 1.0, 100.0, "Each further failure multiplies the delay by this")
+    max_s: float = ranged(30.0, 0.0, 86400.0, "Longest restart delay, s (at least initial_s)")
+    stable_after_s: float = ranged(30.0, 0.0, 86400.0, "A child that ran this long counts as healthy again, s")
 
     def __post_init__(self) -> None:
-        _check_range("restart.initial_s", self.initial_s, 0.0, 3600.0)
-        _check_range("restart.factor", self.factor, 1.0, 100.0)
-        _check_range("restart.max_s", self.max_s, self.initial_s, 86400.0)
-        _check_range("restart.stable_after_s", self.stable_after_s, 0.0, 86400.0)
+        check_fields(self, "restart", InstallationError)
+        check_range("restart.max_s", self.max_s, self.initial_s, 86400.0, error=InstallationError)
 
     def delay_s(self, failures: int) -> float:
         """Delay before the restart after `failures` consecutive failures (>= 1)."""
@@ -67,14 +66,17 @@ class NodeConfig:
     environment: Mapping[str, str] = field(default_factory=dict)
     restart: RestartPolicy = RestartPolicy.ALWAYS
     heartbeat_name: str = ""          # DiagnosticStatus.name of this node ('' = bubble_ros/<name>)
-    heartbeat_timeout_s: float = 0.0  # hung when no heartbeat for this long (0 = no hang detection) ...
-    startup_timeout_s: float = 120.0  # ... once this long after a start (a first input may compile kernels)
+    heartbeat_timeout_s: float = ranged(0.0, 0.0, 3600.0, "Hung when no heartbeat for this long, s (0 = no hang "
+                                                          "detection; else at least 0.5) ...")
+    startup_timeout_s: float = ranged(120.0, 1.0, 3600.0, "... once this long after a start (a first input may "
+                                                          "compile kernels), s")
     standby: bool = False             # keep a second, imported and warmed process waiting: a restart takes it
 
     def __post_init__(self) -> None:
+        check_fields(self, f"nodes.{self.name}", InstallationError)
         if self.heartbeat_timeout_s:
-            _check_range(f"nodes.{self.name}.heartbeat_timeout_s", self.heartbeat_timeout_s, 0.5, 3600.0)
-        _check_range(f"nodes.{self.name}.startup_timeout_s", self.startup_timeout_s, 1.0, 3600.0)
+            check_range(f"nodes.{self.name}.heartbeat_timeout_s", self.heartbeat_timeout_s, 0.5, 3600.0,
+                        error=InstallationError)
 
     @property
     def status_name(self) -> str:
@@ -90,18 +92,16 @@ class InstallationConfig:
     working_directory: Path = Path(".")
     environment: Mapping[str, str] = field(default_factory=dict)
     backoff: BackoffConfig = field(default_factory=BackoffConfig)
-    stop_timeout_s: float = 10.0      # SIGINT, then SIGKILL after this long
-    poll_period_s: float = 0.1
-    max_log_bytes: int = 50_000_000   # a node log larger than this is rotated (<node>.log.1 ...)
-    log_backups: int = 3
-    standby_delay_s: float = 5.0      # a new standby starts this long after the running one (not to slow it)
+    stop_timeout_s: float = ranged(10.0, 0.1, 600.0, "SIGINT, then SIGKILL after this long, s")
+    poll_period_s: float = ranged(0.1, 0.01, 5.0, "How often the supervisor looks at its children, s")
+    max_log_bytes: int = ranged(50_000_000, 10_000, 10**12, "A node log larger than this is rotated "
+                                                            "(<node>.log.1 ...), bytes")
+    log_backups: int = ranged(3, 0, 100, "Rotated logs kept per node")
+    standby_delay_s: float = ranged(5.0, 0.0, 3600.0, "A new standby starts this long after the running one (not "
+                                                      "to slow it), s")
 
     def __post_init__(self) -> None:
-        _check_range("stop_timeout_s", self.stop_timeout_s, 0.1, 600.0)
-        _check_range("poll_period_s", self.poll_period_s, 0.01, 5.0)
-        _check_range("max_log_bytes", self.max_log_bytes, 10_000, 10**12)
-        _check_range("log_backups", self.log_backups, 0, 100)
-        _check_range("standby_delay_s", self.standby_delay_s, 0.0, 3600.0)
+        check_fields(self, "", InstallationError)
         if not any(n.enabled for n in self.nodes):
             raise InstallationError("nodes: no node is enabled")
 
@@ -236,11 +236,7 @@ def _parse_node(name: str, spec: Any) -> NodeConfig:
     for key, flag in (("enabled", enabled), ("standby", standby)):
         if not isinstance(flag, bool):
             raise InstallationError(f"{where}.{key} = {flag!r}: expected true or false")
-    try:
-        restart = RestartPolicy(spec.get("restart", "always"))
-    except ValueError as exc:
-        raise InstallationError(f"{where}.restart = {spec.get('restart')!r}; use one of "
-                                f"{', '.join(p.value for p in RestartPolicy)}") from exc
+    restart = parse_enum(f"{where}.restart", spec.get("restart", "always"), RestartPolicy, InstallationError)
     executable = spec.get("executable", name)
     if not isinstance(executable, str) or not executable:
         raise InstallationError(f"{where}.executable: expected a console-script name or a path")
@@ -264,11 +260,6 @@ def _number(key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InstallationError(f"{key} = {value!r}: expected a number")
     return float(value)
-
-
-def _check_range(key: str, value: float, low: float, high: float) -> None:
-    if not (low <= value <= high):  # also rejects NaN
-        raise InstallationError(f"{key} = {value!r} is out of range; allowed [{low}, {high}]")
 
 
 def _environment(key: str, value: Any) -> dict[str, str]:

@@ -6,14 +6,18 @@ as the stabilizer node (BodySelector + WandStabilizer, default configs), the wan
 (`<out>/<scene>.png`), optionally a GIF; `--scenes all` adds an `overview.png` grid and an `index.md`.
 No ROS, no display, one numba thread by default (the machine is shared).
 
-Scenes run with at most `--max-particles` (default 1000) film particles instead of the paper's Table 1
-counts, so `all` takes minutes; every picture states the count simulated next to the paper's. The wand
-handles drawn below the tips and the floor grid are props for reading the picture, not simulated.
+Scenes run at the paper's Table 1 particle counts (`--max-particles` caps them for a quick run; every
+picture states the count simulated next to the paper's). Each sheet's moments are picked from what happened
+(pick_story: billowing film, pinch-off, a bubble floating free, the burst with droplets, the next film, the
+drained end), not at fixed times. The wand handles drawn below the tips and the floor grid are props for
+reading the picture, not simulated.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import pickle
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -21,6 +25,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -112,6 +117,11 @@ class SceneRun:
     stopped: str | None = None     # why the run ended early (simulation error), None when it ran through
 
 
+def is_drainage(scene: Scene, mode: ColourMode) -> bool:
+    """Whether the scene's sheet ends on its most drained moment: thickness colour, or paper Fig. 8/9."""
+    return mode is ColourMode.THICKNESS or (scene.figure or "").lower() in ("8", "9")
+
+
 def mode_for(scene: Scene, choice: ModeChoice = ModeChoice.AUTO) -> ColourMode:
     """Colour mode: thickness for the drainage figure (paper Fig. 8), air flow for Fig. 12b (Fig. 13)."""
     if choice is not ModeChoice.AUTO:
@@ -175,7 +185,8 @@ def _event(previous: FilmSnapshot | None, snap: FilmSnapshot) -> Event:
 
 
 def run_scene(scene: Scene, paper_particles: int | None = None, capture_dt_s: float = CAPTURE_DT_S) -> SceneRun:
-    """Simulate the scene by the stamps of its gesture, keeping a snapshot every capture_dt_s and at events."""
+    """Simulate the scene by the stamps of its gesture, keeping a snapshot every capture_dt_s, at events and
+    every frame while a film bursts."""
     started = time.perf_counter()
     run = SceneRun(scene, paper_particles or scene.tool.particles)
     source = SyntheticSource(gesture_of(scene), seed=scene.input.seed, duration_s=scene.input.duration_s)
@@ -197,7 +208,9 @@ def run_scene(scene: Scene, paper_particles: int | None = None, capture_dt_s: fl
                     event = Event.NONE
                 else:
                     last_burst = simulation.time
-            if simulation.time >= next_capture - 1e-9 or event is not Event.NONE:
+            bursting = bool(np.any(np.asarray(snap.film_states) == FilmState.BURSTING))
+            # every frame while a crack runs (it crosses a film in about 0.1 s), else every capture_dt_s
+            if simulation.time >= next_capture - 1e-9 or event is not Event.NONE or bursting:
                 run.captures.append(Captured(simulation.time, snap, event, body))
                 while next_capture <= simulation.time + 1e-9:
                     next_capture += capture_dt_s
@@ -211,30 +224,175 @@ def run_scene(scene: Scene, paper_particles: int | None = None, capture_dt_s: fl
     return run
 
 
-def pick_moments(run: SceneRun, count: int) -> list[Captured]:
-    """count moments: spread over the gesture, the last one at the end; the first pinch-off and burst replace
-    the nearest spread moment."""
-    caps = run.captures
-    if not caps:
+class Story(Enum):
+    """What a picked moment shows (the paper's figures tell these)."""
+
+    SPREAD = ""                      # a moment spread in time, no event of its own
+    BILLOW = "billowing"
+    PINCH_OFF = "pinch-off"
+    FREE = "floating free"
+    BURST = "burst"
+    NEXT_FILM = "next film"
+    DRAINED = "drained"
+
+
+@dataclass(frozen=True)
+class Features:
+    """What one capture holds, for picking moments: film counts, droplets, how far the farthest bubble is from
+    the wire (m, 0 with no bubble), how much the attached film bulges (m), its particle count and how many
+    particles the bursting films have left."""
+
+    time_s: float
+    event: Event = Event.NONE
+    attached: int = 0
+    bubbles: int = 0
+    bursting: int = 0
+    droplets: int = 0
+    free_m: float = 0.0
+    bulge_m: float = 0.0
+    film_particles: int = 0
+    bursting_particles: int = 0
+    top_nm: float = 0.0        # median thickness of the attached film's highest tenth of particles, nm
+    bottom_nm: float = 0.0     # ... and of its lowest tenth (drainage thins the top, thickens the bottom)
+
+
+@dataclass(frozen=True)
+class Pick:
+    """A picked moment: the capture's index, what it shows, and a short note (distance, droplets, particles)."""
+
+    index: int
+    story: Story
+    note: str = ""
+
+
+FREE_MIN_M = 0.1        # a bubble this far from the wire (nearest particles) counts as free of the wands
+FREE_GOAL_M = 0.3       # ... and the first one this far is shown (else the farthest one)
+NEXT_FILM_SETTLE_S = 0.6  # the next film is shown this long after it spans the wire (or just before its pinch-off)
+WIRE_SAMPLE = 256       # wire points used for the bubble-to-wire distance
+FILM_SAMPLE = 2000      # bubble particles used for it
+
+
+def _bulge(points: np.ndarray) -> float:
+    """RMS distance of points from their best-fit plane (m): how far a film billows out of the wire's plane."""
+    if len(points) < 3:
+        return 0.0
+    points = points[:: max(1, len(points) // FILM_SAMPLE)]
+    return float(np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[-1] / np.sqrt(len(points)))
+
+
+def _gap_to_wire(points: np.ndarray, wire: np.ndarray) -> float:
+    """Smallest distance (m) from a (subsampled) film to the (subsampled) wire; inf without a wire."""
+    if not len(points) or not len(wire):
+        return float("inf")
+    a = points[:: max(1, len(points) // FILM_SAMPLE)]
+    b = wire[:: max(1, len(wire) // WIRE_SAMPLE)]
+    return float(np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2).min()))
+
+
+def _top_bottom_nm(points: np.ndarray, thickness: np.ndarray) -> tuple[float, float]:
+    """Median thickness (nm) of the highest and of the lowest tenth of a film's particles."""
+    if len(points) < 10 or len(thickness) != len(points):
+        return 0.0, 0.0
+    order = np.argsort(points[:, 2])
+    tenth = max(1, len(order) // 10)
+    return float(np.median(thickness[order[-tenth:]]) * 1e9), float(np.median(thickness[order[:tenth]]) * 1e9)
+
+
+def features(capture: Captured) -> Features:
+    """The Features of one capture (non-finite particles ignored)."""
+    snap = capture.snapshot
+    x = np.asarray(snap.positions, np.float64).reshape(-1, 3)
+    wire = np.asarray(snap.wire, np.float64).reshape(-1, 3)
+    wire = wire[np.all(np.isfinite(wire), axis=1)]
+    offsets = np.asarray(snap.film_offsets, np.int64)
+    states = np.asarray(snap.film_states, np.int64)
+    counts = np.bincount(states, minlength=3)
+    thickness = np.asarray(snap.thickness, np.float64)
+    free, bulge, film_particles, burning, top, bottom = 0.0, 0.0, 0, 0, 0.0, 0.0
+    for k, state in enumerate(states):
+        part = x[offsets[k]:offsets[k + 1]]
+        finite = np.all(np.isfinite(part), axis=1)
+        part, e = part[finite], thickness[offsets[k]:offsets[k + 1]][finite]
+        burning += len(part) if state == FilmState.BURSTING else 0
+        if state == FilmState.BUBBLE:
+            gap = _gap_to_wire(part, wire)
+            free = max(free, gap if np.isfinite(gap) else 0.0)
+        elif state == FilmState.ATTACHED and len(part) > film_particles:
+            bulge, film_particles = _bulge(part), len(part)
+            top, bottom = _top_bottom_nm(part, e)
+    return Features(capture.time_s, capture.event, int(counts[FilmState.ATTACHED]), int(counts[FilmState.BUBBLE]),
+                    int(counts[FilmState.BURSTING]), len(snap.droplet_radii), free, bulge, film_particles, burning,
+                    top, bottom)
+
+
+def _first(feats: Sequence[Features], event: Event, after: int = -1) -> int | None:
+    """Index of the first capture after `after` with this event, None if there is none."""
+    return next((i for i, f in enumerate(feats) if i > after and f.event is event), None)
+
+
+def _story_picks(feats: Sequence[Features], drainage: bool) -> list[Pick]:
+    """The moments that tell the scene's story, in story order: billowing film, pinch-off, free bubble, burst
+    with droplets, the next (smaller) film; for a drainage scene also the end (most drained)."""
+    picks: list[Pick] = []
+    pinch = _first(feats, Event.PINCH_OFF)
+    before = [i for i in range(len(feats) if pinch is None else max(pinch - 1, 1)) if feats[i].attached]
+    if before:
+        best = max(before, key=lambda i: feats[i].bulge_m)
+        if feats[best].bulge_m > 0.0:
+            picks.append(Pick(best, Story.BILLOW, f"bulge {100 * feats[best].bulge_m:.0f} cm"))
+    if pinch is not None:
+        picks.append(Pick(pinch, Story.PINCH_OFF))
+        free = [i for i in range(pinch, len(feats)) if feats[i].bubbles and feats[i].free_m >= FREE_MIN_M]
+        if free:
+            far = next((i for i in free if feats[i].free_m >= FREE_GOAL_M), max(free, key=lambda i: feats[i].free_m))
+            picks.append(Pick(far, Story.FREE, f"{100 * feats[far].free_m:.0f} cm from the wands"))
+    burst = [i for i, f in enumerate(feats) if f.bursting and f.droplets]
+    if burst:   # mid-burst: droplets flying and film left to burn (the largest product of the two)
+        first_burst = feats[burst[0]].time_s
+        spreading = [i for i in burst if feats[i].time_s - first_burst < BURST_GAP_S]
+        best = max(spreading, key=lambda i: (feats[i].droplets * max(feats[i].bursting_particles, 1), i))
+        picks.append(Pick(best, Story.BURST, f"{feats[best].droplets:,} droplets"))
+    first_film = feats[0].film_particles if feats else 0
+    new = _first(feats, Event.NEW_FILM, after=-1 if pinch is None else pinch)
+    if new is not None:
+        settle = feats[new].time_s + NEXT_FILM_SETTLE_S
+        stop = _first(feats, Event.PINCH_OFF, after=new)
+        span = [i for i in range(new, len(feats) if stop is None else stop) if feats[i].time_s <= settle + 1e-9]
+        k = span[-1] if span else new
+        picks.append(Pick(k, Story.NEXT_FILM, f"{feats[k].film_particles:,} particles (first {first_film:,})"))
+    if drainage and feats:
+        end = feats[-1]
+        note = f"top {end.top_nm:.0f} nm, bottom {end.bottom_nm:.0f} nm" if end.film_particles else ""
+        picks.append(Pick(len(feats) - 1, Story.DRAINED, note))
+    return picks
+
+
+def pick_story(feats: Sequence[Features], count: int, drainage: bool = False) -> list[Pick]:
+    """At most count moments in time order: the story's moments first (see _story_picks), the rest spread over
+    the run; a capture is shown once."""
+    if not feats:
         return []
-    count = max(1, min(count, len(caps)))
-    end = caps[-1].time_s
-    if count == 1:
-        targets = [min(run.gesture_end_s, end) * 0.6]
-    else:
-        span_end = min(max(run.gesture_end_s, 1.0), end)
-        targets = list(np.linspace(span_end / count, span_end, count - 1)) + [end]
-    times = np.array([c.time_s for c in caps])
-    chosen = [int(np.argmin(np.abs(times - t))) for t in targets]
-    events = [next(i for i, c in enumerate(caps) if c.event is kind)   # the first of each kind
-              for kind in (Event.PINCH_OFF, Event.BURST) if any(c.event is kind for c in caps)]
-    free = list(range(len(chosen) - 1 if count > 1 else len(chosen)))
-    for i in events[:len(free)]:   # the first events replace the nearest spread moment (the end stays)
-        slot = min(free, key=lambda k: abs(times[chosen[k]] - times[i]))
-        chosen[slot] = i
-        free.remove(slot)
-    unique = sorted(set(chosen))
-    return [caps[i] for i in unique]
+    count = max(1, count)
+    chosen: dict[int, Pick] = {}
+    for pick in _story_picks(feats, drainage):
+        if len(chosen) < count and pick.index not in chosen:
+            chosen[pick.index] = pick
+    times = np.array([f.time_s for f in feats])
+    while len(chosen) < min(count, len(feats)):   # fill in: the capture farthest in time from those chosen
+        if chosen:
+            gap = np.min(np.abs(times[:, None] - times[None, sorted(chosen)]), axis=1)
+        else:   # nothing happened: start in the middle
+            gap = -np.abs(times - 0.5 * (times[0] + times[-1]))
+        gap[list(chosen)] = -np.inf
+        k = int(np.argmax(gap))
+        chosen[k] = Pick(k, Story.SPREAD)
+    return [chosen[i] for i in sorted(chosen)]
+
+
+def pick_moments(run: SceneRun, count: int, drainage: bool = False) -> list[tuple[Captured, Pick]]:
+    """The run's captures to show (see pick_story), with what each shows."""
+    feats = [features(c) for c in run.captures]
+    return [(run.captures[p.index], p) for p in pick_story(feats, count, drainage)]
 
 
 def wand_tips(snap: FilmSnapshot, kind: ToolKind) -> list[np.ndarray]:
@@ -426,8 +584,9 @@ def backdrop(width: int, height: int) -> np.ndarray:
 
 
 def draw_frame(run: SceneRun, moment: Captured, camera: Camera, width: int, height: int, mode: ColourMode,
-               values: tuple[float, float] | None, visitor: bool = False) -> np.ndarray:
-    """One rendered moment with its time, particle count and event written on it (and the visitor)."""
+               values: tuple[float, float] | None, visitor: bool = False, pick: Pick | None = None) -> np.ndarray:
+    """One rendered moment with its time, particle count and what it shows (the pick's story and note, else the
+    capture's event) written on it (and the visitor)."""
     snap, non_finite = drawable(moment.snapshot)
     body = moment.body if visitor else None
     image = render_snapshot(snap, camera, width, height, mode, value_range=values,
@@ -457,10 +616,14 @@ def draw_frame(run: SceneRun, moment: Captured, camera: Camera, width: int, heig
     for line in lines:
         draw.text((8, y), line, font=small, fill=DIM_INK + (255,))
         y += small_h + 3
-    if moment.event is not Event.NONE:
-        w = draw.textlength(moment.event.value, font=big)
-        draw.rounded_rectangle((width - 16 - int(w), 2, width - 2, 12 + big_h), radius=6, fill=(0, 0, 0, 120))
-        draw.text((width - 8, 6), moment.event.value, font=big, fill=ACCENT + (255,), anchor="ra")
+    headline, note = (pick.story.value, pick.note) if pick is not None else (moment.event.value, "")
+    if headline:
+        w = max(draw.textlength(headline, font=big), draw.textlength(note, font=small) if note else 0.0)
+        bottom = 12 + big_h + (small_h + 4 if note else 0)
+        draw.rounded_rectangle((width - 16 - int(w), 2, width - 2, bottom), radius=6, fill=(0, 0, 0, 120))
+        draw.text((width - 8, 6), headline, font=big, fill=ACCENT + (255,), anchor="ra")
+        if note:
+            draw.text((width - 8, 10 + big_h), note, font=small, fill=INK + (255,), anchor="ra")
     return np.asarray(Image.alpha_composite(picture, overlay).convert("RGB"))
 
 
@@ -493,14 +656,20 @@ def scene_title(run: SceneRun) -> str:
 
 
 def contact_sheet(run: SceneRun, moments: Sequence[Captured], width: int, height: int, mode: ColourMode,
-                  camera: Camera | None = None, visitor: bool = False) -> np.ndarray:
-    """Moments side by side under a header with the scene, colour mode and particle counts."""
+                  camera: Camera | None = None, visitor: bool = False, picks: Sequence[Pick] | None = None,
+                  columns: int | None = None) -> np.ndarray:
+    """Moments in rows of `columns` (default all in one row) under a header with the scene, colour mode and
+    particle counts; picks (one per moment) label what each shows."""
     camera = camera or auto_camera([m.snapshot for m in moments], width, height)
     values = value_range(mode, [m.snapshot for m in moments])
     gap = 4
-    panels = [draw_frame(run, m, camera, width, height, mode, values, visitor) for m in moments]
-    total_w = max(len(panels), 1) * width + gap * (max(len(panels), 1) - 1)
-    sheet = Image.new("RGB", (total_w, HEADER_PX + height), (2, 3, 6))
+    labels: Sequence[Pick | None] = picks if picks is not None else [None] * len(moments)
+    panels = [draw_frame(run, m, camera, width, height, mode, values, visitor, pick)
+              for m, pick in zip(moments, labels, strict=True)]
+    columns = max(1, min(columns or len(panels), max(len(panels), 1)))
+    rows = max(1, (len(panels) + columns - 1) // columns)
+    total_w = columns * width + gap * (columns - 1)
+    sheet = Image.new("RGB", (total_w, HEADER_PX + rows * height + gap * (rows - 1)), (2, 3, 6))
     draw = ImageDraw.Draw(sheet)
     draw.text((10, 6), scene_title(run), font=_font(20), fill=INK)
     scene = run.scene
@@ -518,28 +687,34 @@ def contact_sheet(run: SceneRun, moments: Sequence[Captured], width: int, height
     if values is not None:
         _legend(draw, total_w - 200, 20, mode, values)
     for k, panel in enumerate(panels):
-        sheet.paste(Image.fromarray(panel), (k * (width + gap), HEADER_PX))
+        corner = ((k % columns) * (width + gap), HEADER_PX + (k // columns) * (height + gap))
+        sheet.paste(Image.fromarray(panel), corner)
     return np.asarray(sheet)
 
 
-def hero(moments: Sequence[Captured], mode: ColourMode = ColourMode.INTERFERENCE) -> Captured:
-    """The moment for the overview: the strongest air flow (air-flow mode), the last (thickness: drainage),
-    else a pinch-off or burst if shown, else the most deformed film (farthest from a plane)."""
-    if mode is ColourMode.AIR_FLOW:
-        return max(moments, key=lambda m: float(np.mean(np.abs(m.snapshot.air_flow))) if len(m.snapshot.air_flow)
-                   else 0.0)
-    if mode is ColourMode.THICKNESS:
-        return moments[-1]
-    for m in moments:
-        if m.event in (Event.PINCH_OFF, Event.BURST):
-            return m
+HERO_ORDER = (Story.FREE, Story.BURST, Story.PINCH_OFF, Story.BILLOW)   # the overview tile: the first shown
 
-    def bulge(m: Captured) -> float:   # RMS distance of the film from its best-fit plane, m
-        points = np.asarray(m.snapshot.positions, np.float64).reshape(-1, 3)
-        if len(points) < 3:
-            return 0.0
-        return float(np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[-1] / np.sqrt(len(points)))
-    return max(moments, key=bulge)
+
+def hero(moments: Sequence[Captured], mode: ColourMode = ColourMode.INTERFERENCE,
+         picks: Sequence[Pick] | None = None, burst_first: bool = False) -> int:
+    """Index of the moment for the overview: the strongest air flow (air-flow mode), the last (thickness:
+    drainage), else by story (a free bubble, a burst, a pinch-off, the billowing film; HERO_ORDER, the burst
+    first for a bursting scene), else an event, else the most deformed film (farthest from a plane)."""
+    if mode is ColourMode.AIR_FLOW:
+        return max(range(len(moments)), key=lambda k: float(np.mean(np.abs(moments[k].snapshot.air_flow)))
+                   if len(moments[k].snapshot.air_flow) else 0.0)
+    if mode is ColourMode.THICKNESS:
+        return len(moments) - 1
+    order = (Story.BURST, *(s for s in HERO_ORDER if s is not Story.BURST)) if burst_first else HERO_ORDER
+    for story in order:
+        for k, pick in enumerate(picks or ()):
+            if pick.story is story:
+                return k
+    for k, m in enumerate(moments):
+        if m.event in (Event.PINCH_OFF, Event.BURST):
+            return k
+    return max(range(len(moments)),
+               key=lambda k: _bulge(np.asarray(moments[k].snapshot.positions, np.float64).reshape(-1, 3)))
 
 
 def overview(tiles: Sequence[tuple[SceneRun, np.ndarray]], columns: int = 4, note: str = "") -> np.ndarray:
@@ -578,12 +753,20 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
     parser.add_argument("--width", type=int, default=480, help="width of one moment in pixels (default 480)")
     parser.add_argument("--height", type=int, default=360, help="height of one moment in pixels (default 360)")
-    parser.add_argument("--frames", type=int, default=4, help="moments per contact sheet (default 4)")
-    parser.add_argument("--gif", action="store_true", help="also write <scene>.gif of the whole run")
+    parser.add_argument("--frames", type=int, default=6, help="moments per contact sheet (default 6)")
+    parser.add_argument("--columns", type=int, default=0,
+                        help="moments per row of a sheet (default 0: one row up to 4 moments, else two rows)")
+    parser.add_argument("--gif", action="store_true", help="also write <scene>.gif of the whole run, every scene")
+    parser.add_argument("--gif-scenes", nargs="*", default=["default"],
+                        help="scenes that get a GIF without --gif (default: default)")
     parser.add_argument("--gif-fps", type=float, default=10.0, help="GIF frames per simulated second (default 10)")
-    parser.add_argument("--gif-scale", type=float, default=0.6, help="GIF frame size relative to a moment")
-    parser.add_argument("--max-particles", type=int, default=1000,
-                        help="cap on film particles per scene, 0 for the paper's counts (default 1000)")
+    parser.add_argument("--gif-scale", type=float, default=1.0, help="GIF frame size relative to a moment")
+    parser.add_argument("--max-particles", type=int, default=0,
+                        help="cap on film particles per scene for quick runs (default 0: the paper's Table 1 counts)")
+    parser.add_argument("--save-runs", type=Path, default=None,
+                        help="also keep each simulated run as <dir>/<scene>.pkl (to redraw without simulating)")
+    parser.add_argument("--load-runs", type=Path, default=None,
+                        help="draw the runs kept by --save-runs in <dir> (same scene settings) instead of simulating")
     parser.add_argument("--max-seconds", type=float, default=None, help="cap on simulated seconds per scene")
     parser.add_argument("--mode", choices=[m.value for m in ModeChoice], default=ModeChoice.AUTO.value,
                         help="colour mode (default auto: thickness for fig8, air flow for fig12b)")
@@ -596,6 +779,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("--width and --height must be at least 32")
     if not 1 <= args.frames <= 8:
         parser.error("--frames must be in [1, 8]")
+    if not 0 <= args.columns <= 8:
+        parser.error("--columns must be in [0, 8]")
     if args.max_particles and args.max_particles < 50:
         parser.error("--max-particles must be 0 (paper counts) or at least 50 (the tool's lower bound)")
     if args.max_seconds is not None and not args.max_seconds > 0.0:
@@ -606,6 +791,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: contact sheets (and GIFs) of the paper scenes, plus an overview grid."""
     args = parse_args(argv)
+    args.command = " ".join(["bubble_render", *(sys.argv[1:] if argv is None else argv)])
     import numba
 
     threads = numba.get_num_threads()
@@ -628,20 +814,22 @@ class SceneOutput:
 def render_run(run: SceneRun, args: argparse.Namespace, mode: ColourMode) -> SceneOutput:
     """Contact sheet (and GIF, overview tile) of one finished run."""
     scene = run.scene
-    moments = pick_moments(run, args.frames)
+    chosen = pick_moments(run, args.frames, drainage=is_drainage(scene, mode))
+    moments, picks = [c for c, _ in chosen], [p for _, p in chosen]
     camera = auto_camera([m.snapshot for m in moments], args.width, args.height)
-    paths = [write_png(args.out / f"{scene.name}.png",
-                       contact_sheet(run, moments, args.width, args.height, mode, camera, args.visitor))]
-    if args.gif:
+    columns = args.columns or (len(moments) if len(moments) <= 4 else (len(moments) + 1) // 2)
+    sheet = contact_sheet(run, moments, args.width, args.height, mode, camera, args.visitor, picks, columns)
+    paths = [write_png(args.out / f"{scene.name}.png", sheet)]
+    if args.gif or scene.name in args.gif_scenes:
         gw, gh = max(32, int(args.width * args.gif_scale)), max(32, int(args.height * args.gif_scale))
         frames = gif_frames(run, auto_camera([c.snapshot for c in run.captures], gw, gh), gw, gh, mode,
                             1.0 / args.gif_fps, args.visitor)
         paths.append(write_gif(args.out / f"{scene.name}.gif", frames, args.gif_fps))
     tile = None
     if args.overview:
-        pick = hero(moments, mode)
-        tile = draw_frame(run, pick, camera, args.width, args.height, mode,
-                          value_range(mode, [m.snapshot for m in moments]), args.visitor)
+        k = hero(moments, mode, picks, burst_first="burst" in (scene.description or "").lower())
+        tile = draw_frame(run, moments[k], camera, args.width, args.height, mode,
+                          value_range(mode, [m.snapshot for m in moments]), args.visitor, picks[k])
     summary = []
     for kind in (Event.PINCH_OFF, Event.BURST):
         times = [c.time_s for c in run.captures if c.event is kind]
@@ -650,24 +838,84 @@ def render_run(run: SceneRun, args: argparse.Namespace, mode: ColourMode) -> Sce
     blown_at = next((c.time_s for c in run.captures if diverged(c.snapshot)), None)
     if blown_at is not None:
         summary.append(f"film diverged from {blown_at:.1f} s")
+    shows = "; ".join(f"{p.story.value or 'spread'} {m.time_s:.1f} s" + (f" ({p.note})" if p.note else "")
+                      for m, p in zip(moments, picks, strict=True))
     row = (f"| [{scene.name}]({scene.name}.png) | {scene.figure or 'demo'} | {scene.input.source.value} | "
-           f"{mode.value} | {scene.tool.particles} of {run.paper_particles} | {run.simulated_s:.1f} | "
-           f"{', '.join(summary) or 'none'} |" + (f" stopped: {run.stopped} |" if run.stopped else ""))
+           f"{mode.value} | {_fmt_count(scene.tool.particles)} of {_fmt_count(run.paper_particles)} | "
+           f"{run.simulated_s:.1f} | {run.wall_s:.0f} | {', '.join(summary) or 'none'} | {shows} |"
+           + (f" stopped: {run.stopped} |" if run.stopped else ""))
     return SceneOutput(paths, tile, row)
 
 
 INDEX_HEAD = """# Scene pictures
 
-Written by `python -m bubble_ros.apps.render_scenes` (`--scenes all`): each scene's synthetic gesture runs
-through the hand pipeline (default configs) and the film simulator offline, by message stamps; the headless
-rasteriser draws the moments. Particles: simulated of the paper's (Table 1) count; big scenes are reduced
-(`--max-particles`) so the whole run takes minutes on two cores.
+Written by `python -m bubble_ros.apps.render_scenes` (`bubble_render`, `make render`): each scene's synthetic
+gesture runs through the hand pipeline (default configs) and the film simulator offline, by message stamps;
+the headless rasteriser draws the moments. Particles: simulated of the paper's (Table 1) count.
+
+Each sheet shows the moments picked from what happened in the run (render_scenes.pick_story), not at fixed
+times: the attached film when it billows most before the first pinch-off (*billowing*: its RMS distance from
+its best-fit plane), the first *pinch-off*, a bubble *floating free* (the first capture with its nearest
+particle >= 30 cm from the wire, else the farthest >= 10 cm), the first *burst* mid-way (the capture with
+the largest product of droplets and particles left on the bursting film), the *next film* 0.6 s after it
+spans the wire (before its own pinch-off; its particle count against the first film's), and for the
+drainage scenes (fig8, fig9) the end, *drained* (median thickness of the film's top and bottom tenth). The
+other tiles are spread in time. A scene without a kind of event has no tile of that kind. Simulated every
+frame, kept every 0.1 s and every frame while a film bursts.
 
 ![overview](overview.png)
 
-| scene | figure | gesture | colour | particles | simulated s | events |
-|---|---|---|---|---|---|---|
+| scene | figure | gesture | colour | particles | simulated s | wall s (simulating) | events | tiles |
+|---|---|---|---|---|---|---|---|---|
 """
+
+
+def index_text(rows: Sequence[str], command: str, wall_s: float, simulating_s: float, load_start: str,
+               load_end: str, loaded: int = 0) -> str:
+    """index.md: the head, one row per scene and how the pictures were made (command, time, load)."""
+    kept = (f" {loaded} of the {len(rows)} runs were kept ones (`--load-runs`): simulated by an earlier run with "
+            "`--save-runs`, their wall column measured then, this run only drew them.") if loaded else ""
+    return (INDEX_HEAD + "\n".join(rows) + "\n\n"
+            f"Made with `{command}`: {wall_s / 60.0:.1f} min wall on this machine; simulating took "
+            f"{simulating_s / 60.0:.1f} min (the sum of the wall column), one numba thread; load average "
+            f"{load_start} at the start and {load_end} at the end.{kept}\n")
+
+
+def _load() -> str:
+    """The 1/5/15-minute load average as 'a b c'."""
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+class _RunUnpickler(pickle.Unpickler):
+    """Unpickles kept runs; classes pickled under `__main__` (a `python -m` run) are this module's."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        return super().find_class(__name__ if module == "__main__" else module, name)
+
+
+def load_run(scene: Scene, load_dir: Path | None) -> SceneRun | None:
+    """The run kept in load_dir/<name>.pkl for this very scene (same settings), else None."""
+    if load_dir is not None and (load_dir / f"{scene.name}.pkl").is_file():
+        with open(load_dir / f"{scene.name}.pkl", "rb") as f:
+            kept = _RunUnpickler(f).load()   # a file this tool wrote (--save-runs), not untrusted input
+        if isinstance(kept, SceneRun) and repr(kept.scene) == repr(scene):
+            return kept
+        print(f"{scene.name}: kept run in {load_dir} has other settings; simulating", flush=True)
+    return None
+
+
+def obtain_run(scene: Scene, paper_particles: int, load_dir: Path | None, save_dir: Path | None) -> SceneRun:
+    """The scene's run: the one kept in load_dir (load_run), else simulated (and kept in save_dir/<name>.pkl
+    when given)."""
+    kept = load_run(scene, load_dir)
+    if kept is not None:
+        return kept
+    run = run_scene(scene, paper_particles)
+    if save_dir is not None:
+        save_dir.mkdir(parents=True, exist_ok=True)
+        with open(save_dir / f"{scene.name}.pkl", "wb") as f:
+            pickle.dump(run, f, protocol=pickle.HIGHEST_PROTOCOL)
+    return run
 
 
 def _render_all(args: argparse.Namespace) -> int:
@@ -680,13 +928,15 @@ def _render_all(args: argparse.Namespace) -> int:
     tiles: list[tuple[SceneRun, np.ndarray]] = []
     rows: list[str] = []
     failures = 0
-    started = time.perf_counter()
+    started, load_start, simulating, loaded = time.perf_counter(), _load(), 0.0, 0
     for name in names:
         t0 = time.perf_counter()
         try:
             paper = load_scene(name)
             scene = reduced_scene(paper, args.max_particles or None, args.max_seconds)
-            run = run_scene(scene, paper.tool.particles)
+            kept = load_run(scene, args.load_runs)
+            run = kept or obtain_run(scene, paper.tool.particles, None, args.save_runs)
+            loaded += kept is not None
             if not run.captures:
                 raise RuntimeError(run.stopped or "no wand input reached the simulator")
             mode = mode_for(scene, mode_choice)
@@ -698,6 +948,7 @@ def _render_all(args: argparse.Namespace) -> int:
         if out.tile is not None:
             tiles.append((run, out.tile))
         rows.append(out.row)
+        simulating += run.wall_s
         live = len(run.captures[-1].snapshot.positions)
         note = f"; stopped early: {run.stopped}" if run.stopped else ""
         blown_at = next((c.time_s for c in run.captures if diverged(c.snapshot)), None)
@@ -720,11 +971,14 @@ def _render_all(args: argparse.Namespace) -> int:
         print(f"overview: {len(tiles)} scenes -> {path}")
     if everything and rows:
         index = args.out / "index.md"
-        index.write_text(INDEX_HEAD + "\n".join(rows) + "\n")
+        index.write_text(index_text(rows, args.command, time.perf_counter() - started, simulating, load_start,
+                                    _load(), loaded))
         print(f"index: {index}")
     print(f"render_scenes: {len(names) - failures}/{len(names)} scenes in {time.perf_counter() - started:.1f} s wall")
     return 1 if failures else 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":   # run the imported module's main, so kept runs pickle this module's classes
+    from bubble_ros.apps import render_scenes
+
+    sys.exit(render_scenes.main())

@@ -1,4 +1,4 @@
-"""Aerosol droplets of a bursting film (paper sec. 6.1): a structure-of-arrays pool under gravity and Stokes drag.
+"""Aerosol droplets of a bursting film (paper sec. 6.1): State.droplet_* arrays under gravity and Stokes drag.
 
 Drag is integrated exactly (v relaxes exponentially to the terminal velocity), so any step h is stable.
 Droplets are removed when they reach the ground plane or outlive `max_lifetime`.
@@ -11,25 +11,26 @@ import numpy as np
 from numba import njit
 
 from bubble_ros.core.errors import FilmError
+from bubble_ros.core.model import State
+from bubble_ros.core.params import Physics, check_fields, ranged
 
 WATER_DENSITY = 1000.0      # kg/m^3
 AIR_VISCOSITY = 1.8e-5      # Pa s
-GRAVITY = np.array([0.0, 0.0, -9.81])
+_PHYSICS = Physics()        # defaults of the shared constants (a scene passes its own)
 
 
 @dataclass(frozen=True)
 class DropletParams:
-    """Ground height (m), lifetime (s) and the pool capacity (droplets beyond it are dropped, oldest kept)."""
+    """Ground height (m), gravity (m/s²), lifetime (s) and the pool capacity (droplets beyond it are dropped,
+    oldest kept); ground and gravity are the scene's physics.floor_z and physics.g."""
 
-    ground_z: float = 0.0
-    max_lifetime: float = 3.0
-    capacity: int = 200_000
+    ground_z: float = ranged(_PHYSICS.floor_z, None, None, "Droplets end on this height, m (physics.floor_z)")
+    g: tuple[float, float, float] = ranged(_PHYSICS.g, -100.0, 100.0, "Gravity on droplets, m/s^2 (physics.g)")
+    max_lifetime: float = ranged(3.0, 0.0, 60.0, "A droplet lives at most this long, s", lo_open=True)
+    capacity: int = ranged(200_000, 1, 10_000_000, "Pool capacity (droplets beyond it are dropped, oldest kept)")
 
     def __post_init__(self) -> None:
-        if not (0.0 < self.max_lifetime <= 60.0):
-            raise FilmError(f"droplets.max_lifetime = {self.max_lifetime} is outside (0, 60] s")
-        if not (1 <= self.capacity <= 10_000_000):
-            raise FilmError(f"droplets.capacity = {self.capacity} is outside [1, 1e7]")
+        check_fields(self, "droplets")
 
 
 @njit(cache=True)
@@ -94,90 +95,96 @@ def droplets_from_triangles(x, v, mass, triangles, vt_ptr, dead_before, dead_now
     return pos, vel, m
 
 
-class DropletPool:
-    """Positions, velocities, radii, masses and ages of live droplets (first `count` rows are valid)."""
+DROPLET_FIELDS = ("droplet_x", "droplet_v", "droplet_r", "droplet_mass", "droplet_age")
 
-    def __init__(self, params: DropletParams | None = None) -> None:
+
+def spawn(state: State, params: DropletParams, positions: np.ndarray, velocities: np.ndarray,
+          masses: np.ndarray) -> None:
+    """Append droplets to the state's; radius from mass at water density. Zero-mass droplets are ignored, and
+    those beyond params.capacity dropped (the oldest kept)."""
+    keep = masses > 0.0
+    add = int(keep.sum())
+    if add == 0:
+        return
+    count = state.droplet_r.shape[0]
+    room = params.capacity - count
+    if add > room:
+        keep &= np.cumsum(keep) <= room
+        add = room
+    if add <= 0:
+        return
+    m = np.asarray(masses, dtype=np.float64)[keep]
+    state.droplet_x = np.concatenate([state.droplet_x, np.asarray(positions, dtype=np.float64)[keep]])
+    state.droplet_v = np.concatenate([state.droplet_v, np.asarray(velocities, dtype=np.float64)[keep]])
+    state.droplet_mass = np.concatenate([state.droplet_mass, m])
+    state.droplet_r = np.concatenate([state.droplet_r, np.cbrt(3.0 * m / (4.0 * np.pi * WATER_DENSITY))])
+    state.droplet_age = np.concatenate([state.droplet_age, np.zeros(m.shape[0])])
+
+
+def advance(state: State, params: DropletParams, h: float) -> None:
+    """Advance the state's droplets by h seconds and drop those on the ground or too old (order preserved)."""
+    n = state.droplet_r.shape[0]
+    if n == 0:
+        return
+    if not (h > 0.0 and np.isfinite(h)):
+        raise FilmError(f"droplet step h = {h} must be a positive finite number of seconds")
+    keep = np.empty(n, dtype=np.bool_)
+    _advance(state.droplet_x, state.droplet_v, state.droplet_r, state.droplet_age, n, h,
+             np.asarray(params.g, dtype=np.float64),
+             AIR_VISCOSITY, WATER_DENSITY, params.ground_z, params.max_lifetime, keep)
+    if not keep.all():
+        idx = np.flatnonzero(keep)
+        for name in DROPLET_FIELDS:
+            setattr(state, name, getattr(state, name)[idx])
+
+
+class DropletPool:
+    """The droplets of one State (its own empty one when none is given) with spawn/step: core.droplets'
+    functions as methods, for standalone use."""
+
+    def __init__(self, params: DropletParams | None = None, state: State | None = None) -> None:
         self.params = params or DropletParams()
-        self.count = 0
-        self._x = np.zeros((0, 3))
-        self._v = np.zeros((0, 3))
-        self._radius = np.zeros(0)
-        self._mass = np.zeros(0)
-        self._age = np.zeros(0)
+        self.state = state if state is not None else _no_film()
+
+    @property
+    def count(self) -> int:
+        return int(self.state.droplet_r.shape[0])
 
     @property
     def positions(self) -> np.ndarray:
-        return self._x[: self.count]
+        return self.state.droplet_x
 
     @property
     def velocities(self) -> np.ndarray:
-        return self._v[: self.count]
+        return self.state.droplet_v
 
     @property
     def radii(self) -> np.ndarray:
-        return self._radius[: self.count]
+        return self.state.droplet_r
 
     @property
     def masses(self) -> np.ndarray:
-        return self._mass[: self.count]
+        return self.state.droplet_mass
 
     @property
     def total_mass(self) -> float:
-        return float(self._mass[: self.count].sum())
+        return float(self.state.droplet_mass.sum())
 
     def spawn(self, positions: np.ndarray, velocities: np.ndarray, masses: np.ndarray) -> None:
-        """Append droplets; radius from mass at water density. Zero-mass droplets are ignored."""
-        keep = masses > 0.0
-        add = int(keep.sum())
-        if add == 0:
-            return
-        room = self.params.capacity - self.count
-        if add > room:
-            keep &= np.cumsum(keep) <= room
-            add = room
-        if add <= 0:
-            return
-        need = self.count + add
-        if need > self._x.shape[0]:
-            cap = min(max(need, 2 * self._x.shape[0], 64), self.params.capacity)
-            self._x = _grow(self._x, cap)
-            self._v = _grow(self._v, cap)
-            self._radius = _grow(self._radius, cap)
-            self._mass = _grow(self._mass, cap)
-            self._age = _grow(self._age, cap)
-        s = slice(self.count, need)
-        m = np.asarray(masses, dtype=np.float64)[keep]
-        self._x[s] = np.asarray(positions, dtype=np.float64)[keep]
-        self._v[s] = np.asarray(velocities, dtype=np.float64)[keep]
-        self._mass[s] = m
-        self._radius[s] = np.cbrt(3.0 * m / (4.0 * np.pi * WATER_DENSITY))
-        self._age[s] = 0.0
-        self.count = need
+        """Append droplets (see spawn)."""
+        spawn(self.state, self.params, positions, velocities, masses)
 
     def step(self, h: float) -> None:
-        """Advance all droplets by h seconds and drop those on the ground or too old (order preserved)."""
-        if self.count == 0:
-            return
-        if not (h > 0.0 and np.isfinite(h)):
-            raise FilmError(f"droplet step h = {h} must be a positive finite number of seconds")
-        n = self.count
-        keep = np.empty(n, dtype=np.bool_)
-        g = GRAVITY
-        _advance(self._x, self._v, self._radius, self._age, n, h, g,
-                 AIR_VISCOSITY, WATER_DENSITY, self.params.ground_z, self.params.max_lifetime, keep)
-        if not keep.all():
-            idx = np.flatnonzero(keep)
-            m = idx.shape[0]
-            for arr in (self._x, self._v, self._radius, self._mass, self._age):
-                arr[:m] = arr[idx]
-            self.count = m
+        """Advance all droplets by h seconds (see advance)."""
+        advance(self.state, self.params, h)
 
     def clear(self) -> None:
-        self.count = 0
+        for name in DROPLET_FIELDS:
+            setattr(self.state, name, getattr(self.state, name)[:0])
 
 
-def _grow(a: np.ndarray, cap: int) -> np.ndarray:
-    out = np.zeros((cap,) + a.shape[1:], dtype=a.dtype)
-    out[: a.shape[0]] = a
-    return out
+def _no_film() -> State:
+    """A State without film particles, to hold droplets only."""
+    z = np.zeros(0)
+    return State(x=np.zeros((0, 3)), v=np.zeros((0, 3)), water=z, thickness=z.copy(), air=np.zeros((0, 3)),
+                 alive=np.zeros(0, bool), film_state=np.zeros(0, np.uint8), film_age=z.copy(), film_volume0=z.copy())

@@ -6,7 +6,7 @@ entry is written by one loop iteration only and serial/parallel runs give the sa
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
@@ -20,12 +20,12 @@ def _corner(tri: np.ndarray, t: int, i: int) -> tuple[int, int]:
     return a, b
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def voronoi_areas(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
     """Meyer et al. (2003) mixed Voronoi area of every vertex (N,), m^2; 0 for a vertex in no triangle."""
     n = vt_ptr.shape[0] - 1
     out = np.zeros(n)
-    for i in range(n):
+    for i in prange(n):
         acc = 0.0
         for e in range(vt_ptr[i], vt_ptr[i + 1]):
             t = vt_tri[e]
@@ -61,12 +61,12 @@ def voronoi_areas(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_t
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def vertex_normals(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
     """Area-weighted unit normals (N,3) following the triangles' orientation; 0 for an isolated vertex."""
     n = vt_ptr.shape[0] - 1
     out = np.zeros((n, 3))
-    for i in range(n):
+    for i in prange(n):
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
@@ -90,15 +90,11 @@ def vertex_normals(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_
     return out
 
 
-@njit(cache=True)
-def cotangent_area_gradient(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
-    """Gradient of the total mesh area with respect to each vertex (N,3): ½ Σ_t n̂_t × (x_k − x_j).
-
-    Equal to the cotangent form ½ Σ_j (cot α_ij + cot β_ij)(x_i − x_j); −2γ times it is the tension force.
-    """
-    n = vt_ptr.shape[0] - 1
-    out = np.zeros((n, 3))
-    for i in range(n):
+@njit(cache=True, parallel=True)
+def add_area_gradient(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray, half_scale: float,
+                      out: np.ndarray) -> None:  # pragma: no cover - numba
+    """out_i += half_scale Σ_t n̂_t × (x_k − x_j): 0.5 gives ∇_i(area), −γ the tension force −2γ ∇_i(area)."""
+    for i in prange(vt_ptr.shape[0] - 1):
         g0 = 0.0
         g1 = 0.0
         g2 = 0.0
@@ -123,13 +119,57 @@ def cotangent_area_gradient(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.nda
             d0 = x[k, 0] - x[j, 0]
             d1 = x[k, 1] - x[j, 1]
             d2 = x[k, 2] - x[j, 2]
-            g0 += 0.5 * (c1 * d2 - c2 * d1)
-            g1 += 0.5 * (c2 * d0 - c0 * d2)
-            g2 += 0.5 * (c0 * d1 - c1 * d0)
-        out[i, 0] = g0
-        out[i, 1] = g1
-        out[i, 2] = g2
+            g0 += half_scale * (c1 * d2 - c2 * d1)
+            g1 += half_scale * (c2 * d0 - c0 * d2)
+            g2 += half_scale * (c0 * d1 - c1 * d0)
+        out[i, 0] += g0
+        out[i, 1] += g1
+        out[i, 2] += g2
+
+
+def cotangent_area_gradient(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
+    """Gradient of the total mesh area with respect to each vertex (N,3): ½ Σ_t n̂_t × (x_k − x_j).
+
+    Equal to the cotangent form ½ Σ_j (cot α_ij + cot β_ij)(x_i − x_j); −2γ times it is the tension force.
+    """
+    out = np.zeros((vt_ptr.shape[0] - 1, 3))
+    add_area_gradient(x, triangles, vt_ptr, vt_tri, 0.5, out)
     return out
+
+
+@njit(cache=True, parallel=True)
+def vertex_area_vectors(x, triangles, vt_ptr, vt_tri, alive, area_vec, area):  # pragma: no cover - numba
+    """area_vec_i = (1/3) Σ_t A_t n_t over live incident triangles (= ∂V/∂x_i on a closed mesh); area_i = Σ_t A_t/3."""
+    for i in prange(x.shape[0]):
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        a = 0.0
+        if alive[i]:
+            for k in range(vt_ptr[i], vt_ptr[i + 1]):
+                t = vt_tri[k]
+                p = triangles[t, 0]
+                q = triangles[t, 1]
+                r = triangles[t, 2]
+                if not (alive[p] and alive[q] and alive[r]):
+                    continue
+                ux = x[q, 0] - x[p, 0]
+                uy = x[q, 1] - x[p, 1]
+                uz = x[q, 2] - x[p, 2]
+                wx = x[r, 0] - x[p, 0]
+                wy = x[r, 1] - x[p, 1]
+                wz = x[r, 2] - x[p, 2]
+                cx = uy * wz - uz * wy
+                cy = uz * wx - ux * wz
+                cz = ux * wy - uy * wx
+                ax += cx / 6.0
+                ay += cy / 6.0
+                az += cz / 6.0
+                a += np.sqrt(cx * cx + cy * cy + cz * cz) / 6.0
+        area_vec[i, 0] = ax
+        area_vec[i, 1] = ay
+        area_vec[i, 2] = az
+        area[i] = a
 
 
 @njit(cache=True)
@@ -154,6 +194,23 @@ def film_volumes(x: np.ndarray, triangles: np.ndarray, film_of_vertex: np.ndarra
                                    + x[a, 1] * (x[b, 2] * x[c, 0] - x[b, 0] * x[c, 2])
                                    + x[a, 2] * (x[b, 0] * x[c, 1] - x[b, 1] * x[c, 0])) / 6.0
     return out
+
+
+@njit(cache=True)
+def live_film_volumes(x, triangles, film_of_vertex, alive, n_films):  # pragma: no cover - numba
+    """film_volumes over live triangles only (a bursting film's dead triangles enclose nothing)."""
+    vol = np.zeros(n_films)
+    for t in range(triangles.shape[0]):
+        p = triangles[t, 0]
+        q = triangles[t, 1]
+        r = triangles[t, 2]
+        if not (alive[p] and alive[q] and alive[r]):
+            continue
+        cx = x[q, 1] * x[r, 2] - x[q, 2] * x[r, 1]
+        cy = x[q, 2] * x[r, 0] - x[q, 0] * x[r, 2]
+        cz = x[q, 0] * x[r, 1] - x[q, 1] * x[r, 0]
+        vol[film_of_vertex[p]] += (x[p, 0] * cx + x[p, 1] * cy + x[p, 2] * cz) / 6.0
+    return vol
 
 
 @njit(cache=True)

@@ -20,10 +20,11 @@ import yaml
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState
+from bubble_ros.core.params import PHYSICS_ALIASES, Physics
 from bubble_ros.core.scene import Scene, load_scene, scene_from_mapping
 from bubble_ros.core.tools import ToolKind, ToolParams
 
-GRAVITY_MS2 = 9.81            # m/s²: the gravity allowance is g × min(age of the oldest film, GRAVITY_CAP_S)
+GRAVITY_MS2 = abs(Physics().g[2])   # m/s²: the gravity allowance is g × min(age of the oldest film, GRAVITY_CAP_S)
 GRAVITY_CAP_S = 0.2           # s of free fall the allowance grows to: g/(air_drag rate 5 1/s) ≈ 2 m/s, the
                               # fastest a film can fall edge-on through air (face-on it sinks at cm/s)
 TRAILING_S = 0.5              # s of wand-speed history the allowance takes its maximum over
@@ -470,16 +471,28 @@ def scene_variant(name: str | Scene, *, particles: int | None = None, tool: Mapp
     if scene.path is None:
         raise FilmError(f"scene {scene.name!r} has no YAML file to vary")
     data = yaml.safe_load(scene.path.read_text())
-    data["tool"] = {**(data.get("tool") or {}), **(tool or {})}
+    physics = dict(data.get("physics") or {})        # an override of a shared constant's old key overrides it
+    tool = _to_physics("tool", tool or {}, physics)
+    data["tool"] = {**(data.get("tool") or {}), **tool}
     if particles is not None:
         data["tool"]["particles"] = int(particles)
     eff = {k: dict(v or {}) for k, v in (data.get("effects") or {}).items()}
     for key, params in (effects or {}).items():
         if key not in eff:
             raise FilmError(f"scene {scene.name!r} has no effect {key!r} to override")
-        eff[key].update(params)
+        eff[key].update(_to_physics(key, params, physics))
     data["effects"] = eff
+    data["physics"] = physics
     return scene_from_mapping(data, name=scene.name, path=None)
+
+
+def _to_physics(section: str, overrides: Mapping[str, Any], physics: dict[str, Any]) -> dict[str, Any]:
+    """The overrides of `section` without the old keys of a shared constant, which are written into `physics`."""
+    aliases = PHYSICS_ALIASES.get(section, {})
+    for key, name in aliases.items():
+        if key in overrides:
+            physics[name] = overrides[key]
+    return {k: v for k, v in overrides.items() if k not in aliases}
 
 
 class SurfaceModel(Enum):
@@ -497,9 +510,9 @@ def with_surface(scene: Scene, model: SurfaceModel) -> Scene:
     effects: dict[str, Mapping[str, Any]] = {}
     for name, params in scene.effects.items():
         if name == "surface_tension":
-            effects["area_tension"] = {"gamma": 0.03}
+            effects["area_tension"] = {}                      # γ: the scene's physics.gamma
         elif name == "air_pressure":
-            effects[name] = {"form": "physical", "gamma": 0.03, "atmospheric_pressure": 1000.0}
+            effects[name] = {"form": "physical", "atmospheric_pressure": 1000.0}
         else:
             effects[name] = params
     tool = scene.tool
@@ -533,14 +546,8 @@ def is_bad_control(control: Control) -> bool:
 
 
 def _state_finite(sim: Any) -> bool:
-    """Every float array of the state (and the wire) is finite."""
-    for fld in dataclasses.fields(sim.state):
-        a = getattr(sim.state, fld.name)
-        if isinstance(a, np.ndarray) and a.dtype.kind == "f" and not np.all(np.isfinite(a)):
-            return False
-        if isinstance(a, float) and not math.isfinite(a):
-            return False
-    return bool(np.all(np.isfinite(sim.wire.points)))
+    """Every float array of the state (State.all_finite: sentinels apart) and the wire is finite."""
+    return sim.state.all_finite() and bool(np.all(np.isfinite(sim.wire.points)))
 
 
 def _film_keys(sim: Any, frame_dt: float) -> np.ndarray:

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from bubble_ros.core.errors import FilmError
+from bubble_ros.core.params import check_range
 
 AIR_DENSITY = 1.2                               # kg/m^3
 HEX_SPACING = math.sqrt(2.0 / math.sqrt(3.0))   # dx = HEX_SPACING * sqrt(A) on a hex lattice
@@ -107,7 +108,5 @@ def reload_air_inertia(mass: np.ndarray, inv_mass: np.ndarray, area: np.ndarray,
 
 
 def _check(wavenumber: float, rho_air: float) -> None:
-    if not (math.isfinite(wavenumber) and 0.0 <= wavenumber <= 1e5):
-        raise FilmError(f"tool.air_wavenumber = {wavenumber!r} outside [0, 1e5] 1/m (0 = mesh pi/dx)")
-    if not (math.isfinite(rho_air) and 0.0 <= rho_air <= 10.0):
-        raise FilmError(f"air density = {rho_air!r} outside [0, 10] kg/m^3")
+    check_range("tool.air_wavenumber (1/m, 0 = mesh pi/dx)", float(wavenumber), 0.0, 1e5)
+    check_range("air density (kg/m^3)", float(rho_air), 0.0, 10.0)

@@ -18,6 +18,7 @@ from numba import njit, prange
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, Model, State
+from bubble_ros.core.params import check_range
 
 DEFAULT_MAX_SUBSTEPS = 4096
 DOT_BLOCK = 256   # rows per partial sum: reductions do not depend on the thread count
@@ -62,15 +63,11 @@ def max_stable_step(omega_sq: float, damping: float, safety: float = 0.8) -> flo
 def substep_plan(frame_dt: float, omega_sq: float, damping: float, safety: float = 0.8,
                  max_substeps: int = DEFAULT_MAX_SUBSTEPS) -> SubstepPlan:
     """Smallest n with h = frame_dt/n satisfying h²ω² + 2hc < 4 safety², clamped (and flagged) at max."""
-    for name, value in (("frame_dt", frame_dt), ("omega_sq", omega_sq), ("damping", damping)):
-        if not math.isfinite(value) or value < 0.0:
-            raise FilmError(f"{name} = {value!r} must be finite and >= 0")
-    if frame_dt <= 0.0:
-        raise FilmError(f"frame_dt = {frame_dt!r} must be > 0")
-    if not 0.0 < safety <= 1.0:
-        raise FilmError(f"safety = {safety!r} outside (0, 1]")
-    if max_substeps < 1:
-        raise FilmError(f"max_substeps = {max_substeps!r} must be >= 1")
+    check_range("frame_dt", float(frame_dt), 0.0, None, lo_open=True)
+    check_range("omega_sq", float(omega_sq), 0.0, None)
+    check_range("damping", float(damping), 0.0, None)
+    check_range("safety", float(safety), 0.0, 1.0, lo_open=True)
+    check_range("max_substeps", int(max_substeps), 1, None)
     h_max = max_stable_step(omega_sq, damping, safety)
     ratio = frame_dt / h_max
     required = 1 if ratio < 1.0 else (int(ratio) + 1 if ratio < 1e15 else 10**15)
@@ -301,18 +298,15 @@ def implicit_euler_multi(x: np.ndarray, v: np.ndarray, f: np.ndarray, mass: np.n
                          ring_ptr: np.ndarray, ring_nbr: np.ndarray, jacobians: list[SpringJacobian], h: float,
                          max_iterations: int = 100, tolerance: float = 1e-5) -> ImplicitReport:
     """One implicit Euler step whose K and C sum several spring sets on the same CSR one-ring."""
-    if not (math.isfinite(h) and h > 0.0):
-        raise FilmError(f"h = {h!r} must be finite and > 0")
-    if max_iterations < 1:
-        raise FilmError(f"max_iterations = {max_iterations!r} must be >= 1")
+    check_range("h", float(h), 0.0, None, lo_open=True)
+    check_range("max_iterations", int(max_iterations), 1, None)
     nnz = ring_nbr.shape[0]
     u = np.zeros((nnz, 3))
     axial = np.zeros(nnz)
     geometric = np.zeros(nnz)
     kd = 0.0
     for jac in jacobians:
-        if not (math.isfinite(jac.kd) and jac.kd >= 0.0):
-            raise FilmError(f"jacobian kd = {jac.kd!r} must be finite and >= 0")
+        check_range("jacobian kd", float(jac.kd), 0.0, None)
         _add_spring_stiffness(x, ring_ptr, ring_nbr, jac.ring_rest, jac.ring_k, u, axial, geometric)
         kd += jac.kd
     iterations, residual = _solve_implicit(x, v, f, mass, inv_mass, ring_ptr, ring_nbr, u, axial, geometric,
@@ -481,7 +475,7 @@ def advance_frame(model: Model, state: State, control: Control, effects: Sequenc
     n_particles = model.n_particles
     if n_particles == 0:
         for e in effects:
-            e.idle(frame_dt)
+            e.idle(state, frame_dt)
         state.time += frame_dt
         return FrameReport(0, False, 0.0, 0.0, 0)
     f = np.zeros_like(state.x) if forces is None else forces

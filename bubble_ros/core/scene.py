@@ -1,10 +1,18 @@
-"""Scene YAML → typed, validated Scene: tool, input, frame step, integrator and the ordered effects.
+"""Scene YAML → typed, validated Scene: shared physics, tool, input, frame step, integrator and the ordered effects.
 
-A name resolves to `config/scenes/<name>.yaml` next to the package; effect modules are not imported here
-(only Simulation builds them), so loading a scene never pulls in an effect it does not list.
+The shared physical constants (g, floor height, γ, H_wire, w_e: core/params.py Physics) are one `physics:`
+section that the tool, every effect and the droplets receive. An old key that repeated one of them in
+`tool:` or an effect (tool.floor_z, tool.wire_height, tool.w_e, bursting/collisions.ground_z, *.gamma,
+air_*.h_wire, surface_tension.w_e, gravity.g; params.PHYSICS_ALIASES) is mapped onto `physics` and counted
+in Scene.deprecated_keys; two different values for one constant are a FilmError naming both keys.
+
+A name resolves to `config/scenes/<name>.yaml` next to the package. `Scene.effects` holds each listed
+effect's typed Params (its module's `Params`, validated here); only the listed effects' modules are
+imported, so loading a scene never pulls in an effect it does not list.
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
@@ -13,15 +21,24 @@ from typing import Any
 
 import yaml
 
-from bubble_ros.core.effects.base import EFFECT_MODULES
+from bubble_ros.core.effects.base import EFFECT_MODULES, effect_module
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.params import PAPER_FRAME_DT, check_table2, from_mapping, ranged
+from bubble_ros.core.params import (
+    PAPER_FRAME_DT,
+    Physics,
+    check_table2,
+    from_mapping,
+    physics_from_aliases,
+    ranged,
+    to_mapping,
+)
 from bubble_ros.core.plausibility import GuardParams
 from bubble_ros.core.tools import ToolKind, ToolParams
 from bubble_ros.paths import data_path
 
 SCENES_DIR = data_path("config", "scenes")
-SCENE_KEYS = ("name", "description", "figure", "tool", "input", "frame_dt", "integrator", "guard", "effects")
+SCENE_KEYS = ("name", "description", "figure", "physics", "tool", "input", "frame_dt", "integrator", "guard",
+              "effects")
 # effects that only set the air's velocity: without air_drag nothing would move the film with it
 AIR_SOURCES = ("air_inflow", "air_transfer")
 
@@ -51,43 +68,47 @@ class IntegratorKind(Enum):
 class InputSpec:
     """Input of a scene: gesture or bag, noise seed and duration."""
 
-    source: InputSource = InputSource.STRAIGHT
-    seed: int = ranged(0, 0, 2**31 - 1)
-    duration_s: float = ranged(12.0, 0.1, 3600.0)
-    bag: str | None = None
+    source: InputSource = ranged(InputSource.STRAIGHT, description="A synthetic gesture (input.synthetic) or bag")
+    seed: int = ranged(0, 0, 2**31 - 1, "Seed of the gesture's tracking noise")
+    duration_s: float = ranged(12.0, 0.1, 3600.0, "How long the input runs, s")
+    bag: str | None = ranged(None, description="The bag to play, exactly when source is bag")
 
 
 @dataclass(frozen=True)
 class IntegratorSpec:
     """Integrator and the stability-bound settings (substeps = substeps_for(frame_dt, ω², c, safety))."""
 
-    method: IntegratorKind = IntegratorKind.SEMI_IMPLICIT
-    safety: float = ranged(0.5, 0.01, 1.0)
-    max_substeps: int = ranged(4096, 1, 1_000_000)
-    implicit_substeps: int = ranged(1, 1, 1000)    # substeps per frame with the implicit method
+    method: IntegratorKind = ranged(IntegratorKind.SEMI_IMPLICIT, description="semi_implicit (stability-bounded "
+                                                                             "substeps) or implicit")
+    safety: float = ranged(0.5, 0.01, 1.0, "Fraction of the stability bound a substep uses")
+    max_substeps: int = ranged(4096, 1, 1_000_000, "Most substeps in one frame")
+    implicit_substeps: int = ranged(1, 1, 1000, "Substeps per frame with the implicit method")
 
 
 @dataclass(frozen=True)
 class Scene:
-    """A validated scene; `effects` keeps the YAML order (name → params passed to the module's build)."""
+    """A validated scene; `effects` keeps the YAML order (name → the effect's typed Params, built with `physics`)."""
 
     name: str
+    physics: Physics = field(default_factory=Physics)
     tool: ToolParams = field(default_factory=ToolParams)
     input: InputSpec = field(default_factory=InputSpec)
     frame_dt: float = PAPER_FRAME_DT
     integrator: IntegratorSpec = field(default_factory=IntegratorSpec)
     guard: GuardParams = field(default_factory=GuardParams)
-    effects: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    effects: Mapping[str, Any] = field(default_factory=dict)   # name -> the effect module's Params, in order
     description: str = ""
     figure: str | None = None
     path: Path | None = None
+    deprecated_keys: tuple[str, ...] = ()    # old key paths mapped onto `physics` (see the module docstring)
 
     def to_yaml(self) -> str:
         """The scene as YAML text (its file's text when loaded from one), for the latched /bubble/scene topic."""
         if self.path is not None and self.path.is_file():
             return self.path.read_text()
-        return yaml.safe_dump({"name": self.name, "description": self.description,
-                               "effects": {k: dict(v) for k, v in self.effects.items()}}, sort_keys=False)
+        effects = {k: dict(v) if isinstance(v, Mapping) else to_mapping(v) for k, v in self.effects.items()}
+        return yaml.safe_dump({"name": self.name, "description": self.description, "physics": to_mapping(self.physics),
+                               "effects": effects}, sort_keys=False)
 
 
 def available_scenes() -> list[str]:
@@ -106,13 +127,17 @@ def _resolve(path_or_name: str | Path) -> Path:
     return path
 
 
-def parse_effects(data: Any) -> dict[str, dict[str, Any]]:
-    """Validate the ordered `effects:` mapping (known names, mapping params, Table 2 ranges)."""
+def parse_effects(data: Any, physics: Physics | None = None, set_by: dict[str, str] | None = None,
+                  deprecated: list[str] | None = None) -> tuple[dict[str, Any], Physics]:
+    """The ordered `effects:` mapping as each effect's typed Params (known names, keys, types, ranges, Table 2;
+    only the listed effects' modules are imported); old keys of a shared constant move onto the returned
+    physics (appended to `deprecated`)."""
+    physics = physics or Physics()
     if data is None:
-        return {}
+        return {}, physics
     if not isinstance(data, Mapping):
         raise FilmError("effects must be a mapping of effect name -> params")
-    out: dict[str, dict[str, Any]] = {}
+    out: dict[str, Any] = {}
     for name, params in data.items():
         if name not in EFFECT_MODULES:
             raise FilmError(f"effects: unknown effect {name!r}; allowed: {', '.join(sorted(EFFECT_MODULES))}")
@@ -120,12 +145,39 @@ def parse_effects(data: Any) -> dict[str, dict[str, Any]]:
         if not isinstance(params, Mapping):
             raise FilmError(f"effects.{name} must be a mapping of parameters, got {params!r}")
         check_table2(f"effects.{name}", params)
-        out[str(name)] = dict(params)
+        rest, physics, used = physics_from_aliases(str(name), params, physics, f"effects.{name}", set_by)
+        if deprecated is not None:
+            deprecated += used
+        out[str(name)] = from_mapping(_params_type(str(name)), rest, f"effects.{name}")
     sources = [n for n in AIR_SOURCES if n in out]
     if sources and "air_drag" not in out:
         raise FilmError(f"effects: {', '.join(sources)} set the air's velocity, which only air_drag turns into "
                         "film motion; add air_drag to the scene")
-    return out
+    return out, physics
+
+
+def _params_type(name: str) -> type:
+    """The Params dataclass of a listed effect (importing its module; a missing one is a FilmError)."""
+    try:
+        return effect_module(name).Params
+    except ModuleNotFoundError as exc:
+        raise FilmError(f"effects.{name}: its module is missing: {exc}") from None
+
+
+def scene_physics(data: Mapping[str, Any]) -> tuple[Physics, dict[str, Any] | None, dict[str, Any],
+                                                    tuple[str, ...]]:
+    """The scene's physics (its section, then the old keys of tool and effects), the tool mapping and the
+    effects without those keys, and the old key paths used."""
+    section = data.get("physics")
+    physics = from_mapping(Physics, section, "physics")
+    set_by = {k: f"physics.{k}" for k in (section or {})}
+    deprecated: list[str] = []
+    tool = data.get("tool")
+    if isinstance(tool, Mapping):
+        tool, physics, used = physics_from_aliases("tool", tool, physics, "tool", set_by)
+        deprecated += used
+    effects, physics = parse_effects(data.get("effects"), physics, set_by, deprecated)
+    return physics, tool, effects, tuple(deprecated)
 
 
 def scene_from_mapping(data: Any, name: str = "scene", path: Path | None = None) -> Scene:
@@ -139,7 +191,8 @@ def scene_from_mapping(data: Any, name: str = "scene", path: Path | None = None)
     if isinstance(frame_dt, bool) or not isinstance(frame_dt, (int, float)) or abs(frame_dt - PAPER_FRAME_DT) > 1e-12:
         raise FilmError(f"frame_dt = {frame_dt!r} must be the paper's h = {PAPER_FRAME_DT} s (Table 2), "
                         "range [0.02, 0.02]")
-    tool = from_mapping(ToolParams, data.get("tool"), "tool")
+    physics, tool_data, effects, deprecated = scene_physics(data)
+    tool = dataclasses.replace(from_mapping(ToolParams, tool_data, "tool"), physics=physics)
     if tool.kind is ToolKind.TWO_WAND and tool.reopen_distance <= tool.closing_distance:
         raise FilmError(f"tool.reopen_distance = {tool.reopen_distance} must exceed tool.closing_distance = "
                         f"{tool.closing_distance}")
@@ -151,10 +204,10 @@ def scene_from_mapping(data: Any, name: str = "scene", path: Path | None = None)
     if not isinstance(description, str) or (figure is not None and not isinstance(figure, str)):
         raise FilmError("description and figure must be strings")
     return Scene(
-        name=str(data.get("name", name)), tool=tool, input=inp, frame_dt=float(frame_dt),
+        name=str(data.get("name", name)), physics=physics, tool=tool, input=inp, frame_dt=float(frame_dt),
         integrator=from_mapping(IntegratorSpec, data.get("integrator"), "integrator"),
         guard=from_mapping(GuardParams, data.get("guard"), "guard"),
-        effects=parse_effects(data.get("effects")), description=description, figure=figure, path=path,
+        effects=effects, description=description, figure=figure, path=path, deprecated_keys=deprecated,
     )
 
 

@@ -1,4 +1,4 @@
-"""The film simulator: wire update, topology (pinch-off, new films, compaction), geometry, substepped effects.
+"""The film simulator: wire update, when topology changes (core.topology does it), geometry, the frame loop.
 
 The step is built from exactly the scene's effects (via build_effect); nothing else here knows which
 effects exist. Each frame goes through core.integrate.advance_frame, the one integrator loop: the effects'
@@ -6,7 +6,6 @@ per-frame work, then the substeps of the stiff ones (effects.base describes the 
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import time as _time
 from dataclasses import dataclass
@@ -32,7 +31,7 @@ from bubble_ros.core.tools import (
     make_wire,
     slerp_on_loop,
 )
-from bubble_ros.core.topology import append_film, compact, empty_model_state
+from bubble_ros.core.topology import append_film, compact, empty_model_state, pinch_off
 
 
 @dataclass
@@ -69,7 +68,8 @@ class Simulation:
         self.model, self.state = empty_model_state()
         self.timings: dict[str, float] = {}
         self.counters: dict[str, int] = {"bubbles": 0, "films": 0, "compactions": 0, "spawn_failures": 0,
-                                         "bubbles_removed": 0, "substeps_clamped": 0, "bursts": 0,
+                                         "bubbles_removed": 0, "bubbles_popped_on_floor": 0, "substeps_clamped": 0,
+                                         "bursts": 0,
                                          "guard_frames_redone": 0, "guard_films_burst": 0,
                                          "solution_refills": 0, "solution_dry_frames": 0,
                                          "bursts_finished_by_timeout": 0}
@@ -84,7 +84,7 @@ class Simulation:
         self._spawn_film()
         for name, params in scene.effects.items():
             try:
-                self.effects.append((name, build_effect(name, params, self.model)))
+                self.effects.append((name, build_effect(name, params, self.model, scene.physics)))
             except ModuleNotFoundError as exc:
                 raise FilmError(f"effect {name!r} is listed by scene {scene.name!r} but its module is "
                                 f"missing: {exc}") from None
@@ -170,21 +170,15 @@ class Simulation:
         )
 
     def _droplets(self) -> dict[str, np.ndarray]:
-        """Droplets in state plus those of any effect owning a droplet pool (bursting)."""
-        xs, vs, rs = [self.state.droplet_x.reshape(-1, 3)], [self.state.droplet_v.reshape(-1, 3)], \
-            [self.state.droplet_r.reshape(-1)]
-        for _, effect in self.effects:
-            pool = getattr(effect, "droplets", None)
-            if pool is not None and hasattr(pool, "positions"):
-                xs.append(np.asarray(pool.positions).reshape(-1, 3))
-                vs.append(np.asarray(pool.velocities).reshape(-1, 3))
-                rs.append(np.asarray(pool.radii).reshape(-1))
-        return {"droplet_positions": np.concatenate(xs).astype(np.float32),
-                "droplet_velocities": np.concatenate(vs).astype(np.float32),
-                "droplet_radii": np.concatenate(rs).astype(np.float32)}
+        """The state's droplets (bursting makes them) as float32."""
+        s = self.state
+        return {"droplet_positions": s.droplet_x.reshape(-1, 3).astype(np.float32),
+                "droplet_velocities": s.droplet_v.reshape(-1, 3).astype(np.float32),
+                "droplet_radii": s.droplet_r.reshape(-1).astype(np.float32)}
 
     def _link_effects(self) -> None:
-        """Each effect's `link` once all are built (e.g. bursting reads the collisions' burst requests)."""
+        """Each effect's `link` once all are built (the shipped effects need none: they share data through State,
+        e.g. collisions' state.burst_request that bursting reads)."""
         by_name = dict(self.effects)
         for _, effect in self.effects:
             effect.link(by_name)
@@ -231,17 +225,14 @@ class Simulation:
         self._burst_films(films)
         self.last_check = self._check()
 
-    def _checkpoint(self) -> tuple[State, list[Effect], dict[str, float]]:
-        """Deep copies of the evolving state and of the effects' own (the model is shared, never copied)."""
-        memo = {id(self.model): self.model, id(self.state): self.state}
-        return (self.state.copy(), copy.deepcopy([e for _, e in self.effects], memo),
-                dict(self.solution.__dict__))
+    def _checkpoint(self) -> tuple[State, dict[str, float]]:
+        """A copy of the evolving state (all film, front, contact and droplet data live there) and of the tool's
+        solution level; effects hold only caches and workspace, which every `frame` rebuilds from the state."""
+        return self.state.copy(), dict(self.solution.__dict__)
 
-    def _restore(self, saved: tuple[State, list[Effect], dict[str, float]]) -> None:
-        state, effects, solution = saved
+    def _restore(self, saved: tuple[State, dict[str, float]]) -> None:
+        state, solution = saved
         self.state = state
-        self.effects = [(name, e) for (name, _), e in zip(self.effects, effects, strict=True)]
-        self._link_effects()
         self.solution.__dict__.update(solution)
 
     def _implausible_films(self, limit: float) -> np.ndarray:
@@ -404,88 +395,39 @@ class Simulation:
                                         right0=tuple(ctl.right.tolist()))
         self.wire = make_wire(self.tool)
         generation, n_old = self.model.generation, self.model.n_particles
-        model, state = empty_model_state()
-        state.time = self.state.time
-        self._set(dataclasses.replace(model, generation=generation), state, np.full(n_old, -1, np.int64))
+        model, _ = empty_model_state()
+        gone = np.full(n_old, -1, np.int64)
+        state = self.state.remapped(np.zeros(0, np.int64), gone, np.zeros(0, np.int64))    # time, droplets kept
+        self._set(dataclasses.replace(model, generation=generation), state, gone)
         self._spawn_film()
 
     def _pinch_off(self, k: int) -> None:
-        """Zip the boundary (vertex j with 2M-j) into a seam: the film becomes a closed, free bubble."""
-        model, state = self.model, self.state
-        b = model.boundary
-        n_b = b.shape[0]
-        half = n_b // 2
-        keep_side, drop_side = b[1:half], b[n_b - 1:half:-1]
-        state.x[keep_side] = 0.5 * (state.x[keep_side] + state.x[drop_side])
-        state.v[keep_side] = 0.5 * (state.v[keep_side] + state.v[drop_side])
-        remap = np.arange(model.n_particles)
-        remap[drop_side] = keep_side
-        a, e = int(model.film_offsets[k]), int(model.film_offsets[k + 1])
-        inv_mass = model.inv_mass.copy()
-        inv_mass[a:e] = 1.0 / model.mass[a:e]
-        seam = np.zeros(model.n_particles, bool)
-        seam[b[: half + 1]] = True
-        seam_thickness = state.thickness.copy()        # thickness the seam had on the wire (pair mean)
-        seam_thickness[keep_side] = 0.5 * (state.thickness[keep_side] + state.thickness[drop_side])
-        unzipped = dataclasses.replace(model, inv_mass=inv_mass, boundary=np.zeros(0, np.int32),
-                                       boundary_wire=np.zeros(0))
-        new_model, new_state, index = compact(unzipped, state, self._next_generation(), remap=remap)
-        lonely = np.diff(new_model.vt_ptr) == 0      # zipping can leave a vertex without triangles: drop it
-        if lonely.any():
-            new_state.alive[lonely] = False
-            new_model, new_state, second = compact(new_model, new_state, self._next_generation())
-            index = np.where(index >= 0, second[np.maximum(index, 0)], -1)
-        seam_old = np.flatnonzero(seam & (index >= 0))
-        seam_idx = index[seam_old]
-        seam_new = np.zeros(new_model.n_particles, bool)
-        seam_new[seam_idx] = True
-        touch = seam_new[new_model.spring_i] | seam_new[new_model.spring_j]
-        x = new_state.x
-        si, sj = new_model.spring_i[touch], new_model.spring_j[touch]
-        new_model.rest_length[touch] = np.linalg.norm(x[sj] - x[si], axis=1)
-        new_model.ring_rest[:] = new_model.rest_length[new_model.ring_spring]
-        vol = film_volumes(x, new_model.triangles, new_model.film_of_vertex, new_model.n_films)[k]
-        if vol < 0.0:
-            mine = new_model.film_of_vertex[new_model.triangles[:, 0]] == k
-            new_model.triangles[mine] = new_model.triangles[mine][:, [0, 2, 1]]
-            vol = -vol
-        band = np.zeros(new_model.n_particles, bool)      # the seam and its one ring: the zipped triangles
-        band[si] = band[sj] = True
-        before = np.zeros(new_model.n_particles)
-        np.maximum.at(before, index[index >= 0], seam_thickness[index >= 0])
-        band_idx = np.flatnonzero(band)
-        self._fill_seam(new_model, new_state, band_idx, before[band_idx])
-        new_state.film_state[k] = FilmState.BUBBLE
-        new_state.film_volume0[k] = vol
+        """Film k closes into a free bubble (topology.pinch_off); the tool's solution and counters follow."""
+        model, state, index = pinch_off(self.model, self.state, k, self._next_generation(), WATER_DENSITY)
         self.solution.use_for_bubble()
         self.counters["bubbles"] += 1
-        self._last_film_end = state.time
-        self._set(new_model, new_state, index)
-
-    @staticmethod
-    def _fill_seam(model: Model, state: State, seam: np.ndarray, thickness: np.ndarray) -> None:
-        """Seam particles keep the liquid of the vertices merged into them; the zipped band is topped up
-        from the wire's Plateau border to the thickness it had before pinch-off (its triangles are stretched)."""
-        area = voronoi_areas(state.x, model.triangles, model.vt_ptr, model.vt_tri)
-        water = np.maximum(state.water[seam], thickness * area[seam])
-        extra = water - state.water[seam]
-        state.water[seam] = water
-        model.mass[seam] += WATER_DENSITY * extra
-        free = model.inv_mass[seam] > 0.0
-        model.inv_mass[seam[free]] = 1.0 / model.mass[seam[free]]
-        state.area = area
-        update_thickness(state.water, area, state.thickness)
+        self._last_film_end = self.state.time
+        self._set(model, state, index)
 
     def _mark_lost_bubbles(self) -> None:
-        """Bubbles that touch the floor, and the oldest beyond max_bubbles, are removed."""
+        """A bubble that touches the floor bursts from the contact (a wet bubble pops on a floor) when the scene
+        has the bursting effect, else it is removed; the oldest beyond max_bubbles are removed."""
         s, m = self.state, self.model
         bubbles = np.flatnonzero(s.film_state == FilmState.BUBBLE)
-        drop = []
+        pops = any(name == "bursting" for name, _ in self.effects)
+        drop, popped = [], []
         for k in bubbles:
             a, b = m.film_offsets[k], m.film_offsets[k + 1]
-            if b > a and s.x[a:b, 2].min() < self.tool.floor_z:
+            low = a + np.flatnonzero(s.x[a:b, 2] < self.tool.physics.floor_z)
+            if low.shape[0] == 0:
+                continue
+            if pops:
+                s.ignite(low, s.time)
+                popped.append(k)
+                self.counters["bubbles_popped_on_floor"] += 1
+            else:
                 drop.append(k)
-        rest = [k for k in bubbles if k not in drop]
+        rest = [k for k in bubbles if k not in drop and k not in popped]
         drop += rest[: max(0, len(rest) - self.tool.max_bubbles)]
         for k in drop:
             s.alive[m.film_offsets[k]:m.film_offsets[k + 1]] = False

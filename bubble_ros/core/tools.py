@@ -16,15 +16,14 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy.spatial import Delaunay
+from scipy.spatial import Delaunay, cKDTree
 
 from bubble_ros.core.errors import FilmError
 from bubble_ros.core.geometry import voronoi_areas
 from bubble_ros.core.model import Control, FilmState, Model, State
-from bubble_ros.core.params import ranged
+from bubble_ros.core.params import Physics, ranged, section
 from bubble_ros.core.topology import edges_of, make_model, surface_pieces, vertex_triangle_csr
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
 SETTLE_FRAMES = 100          # rope frames run at rest before the first film is meshed
 MESH_COUNT_ITERATIONS = 6    # spacing refinements so a film gets its target particle count (within 3%)
 WATER_DENSITY = 1000.0
@@ -46,49 +45,52 @@ class ToolKind(Enum):
 class ToolParams:
     """Tool, mesh resolution, film material and pinch-off settings (SI units)."""
 
-    kind: ToolKind = ToolKind.TWO_WAND
-    particles: int = ranged(3000, 50, 400_000)            # target film particle count at solution level 1
-    left0: tuple[float, float, float] = (-0.35, 0.0, 1.3)   # wand tips before the first Control, m
-    right0: tuple[float, float, float] = (0.35, 0.0, 1.3)
-    seat_on_first_control: bool = True                    # re-mesh the tool at the first control's wand tips
-    wire_points: int = ranged(64, 8, 4096)                # wire polyline points (rounded up to even)
-    wire_top_length: float = ranged(0.8, 0.05, 5.0)       # two-wand: length of the top strand tip to tip, m
-    wire_height: float = ranged(0.6, 0.02, 5.0)           # two-wand: H_wire, hanging depth of the bottom strand, m
-    rope_substeps: int = ranged(8, 1, 200)                # rope Verlet substeps per frame
-    rope_iterations: int = ranged(6, 1, 100)              # length-constraint sweeps per rope substep
-    rope_damping: float = ranged(0.02, 0.0, 1.0)          # Verlet velocity loss per rope substep
-    ring_radius: float = ranged(0.3, 0.02, 3.0)           # single ring radius, m
-    ring_normal0: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    ring_follow_speed: float = ranged(0.2, 0.0, 50.0)     # ring turns towards its motion above this speed, m/s
-    ring_turn_rate: float = ranged(4.0, 0.0, 1000.0)      # 1/s
-    thickness0: float = ranged(1e-6, 1e-8, 1e-4)          # initial film thickness, m (when w_e is null)
-    w_e: float | None = None                              # paper area weight [0.02, 0.05]: initial_thickness()
-    closing_distance: float = ranged(0.15, 0.0, 2.0)      # two-wand: tips closer than this pinch the film off, m
+    kind: ToolKind = ranged(ToolKind.TWO_WAND, description="two_wand (rope loop) or single_ring")
+    particles: int = ranged(3000, 50, 400_000, "target film particle count at solution level 1")
+    left0: tuple[float, float, float] = ranged((-0.35, 0.0, 1.3), description="left wand tip before the first "
+                                                                              "Control, m")
+    right0: tuple[float, float, float] = ranged((0.35, 0.0, 1.3), description="right wand tip before the first "
+                                                                             "Control, m")
+    seat_on_first_control: bool = ranged(True, description="re-mesh the tool at the first control's wand tips")
+    wire_points: int = ranged(64, 8, 4096, "wire polyline points (rounded up to even)")
+    wire_top_length: float = ranged(0.8, 0.05, 5.0, "two-wand: length of the top strand tip to tip, m")
+    rope_substeps: int = ranged(8, 1, 200, "rope Verlet substeps per frame")
+    rope_iterations: int = ranged(6, 1, 100, "length-constraint sweeps per rope substep")
+    rope_damping: float = ranged(0.02, 0.0, 1.0, "Verlet velocity loss per rope substep")
+    ring_radius: float = ranged(0.3, 0.02, 3.0, "single ring radius, m")
+    ring_normal0: tuple[float, float, float] = ranged((1.0, 0.0, 0.0), description="single ring's normal before "
+                                                                                  "the first Control")
+    ring_follow_speed: float = ranged(0.2, 0.0, 50.0, "ring turns towards its motion above this speed, m/s")
+    ring_turn_rate: float = ranged(4.0, 0.0, 1000.0, "rate the ring turns towards its motion, 1/s")
+    thickness0: float = ranged(1e-6, 1e-8, 1e-4, "initial film thickness, m (when physics.w_e is null)")
+    closing_distance: float = ranged(0.15, 0.0, 2.0, "two-wand: tips closer than this pinch the film off, m")
     # (0.15 m: two wrists holding wands cannot meet closer than ~0.1-0.15 m)
-    reopen_distance: float = ranged(0.5, 0.0, 5.0)        # two-wand: tips farther than this get a new film, m
+    reopen_distance: float = ranged(0.5, 0.0, 5.0, "two-wand: tips farther than this get a new film, m")
     # (the loop must be nearly open: a film meshed on a half-open loop is stretched thin as it opens)
-    flick_speed: float = ranged(2.5, 0.05, 100.0)         # ring: speed through its own plane that pinches off, m/s
-    ring_pinch_depth: float = ranged(2.0, 0.1, 100.0)     # ring: pinch off once the bag is this many radii deep
-    min_film_age: float = ranged(0.5, 0.0, 100.0)         # a film must live this long before it can pinch off, s
-    respawn_delay: float = ranged(0.3, 0.0, 100.0)        # seconds from pinch-off or burst to the next film
-    solution_per_bubble: float = ranged(0.25, 0.0, 1.0)   # solution level used by each bubble
-    min_solution: float = ranged(0.2, 0.0, 1.0)           # no new film below this level (tool is dry)
+    flick_speed: float = ranged(2.5, 0.05, 100.0, "ring: speed through its own plane that pinches off, m/s")
+    ring_pinch_depth: float = ranged(2.0, 0.1, 100.0, "ring: pinch off once the bag is this many radii deep")
+    min_film_age: float = ranged(0.5, 0.0, 100.0, "a film must live this long before it can pinch off, s")
+    respawn_delay: float = ranged(0.3, 0.0, 100.0, "seconds from pinch-off or burst to the next film")
+    solution_per_bubble: float = ranged(0.25, 0.0, 1.0, "solution level used by each bubble")
+    min_solution: float = ranged(0.2, 0.0, 1.0, "no new film below this level (tool is dry)")
     # refills (docs/film.md, Soap for the whole day): a dip, the visitor leaving, a trickle; null/0 turns one off
-    refill_z: float | None = ranged(None, -100.0, 100.0)  # the tool's wands tracked below this height refill, m
-    refill_hold_s: float = ranged(0.0, 0.0, 60.0)         # ... once held there this long, s
-    refill_after_absent_s: float | None = ranged(None, 0.0, 86400.0)  # both wands untracked this long refill, s
-    refill_rate: float = ranged(0.0, 0.0, 1.0)            # solution level per second trickled back in (0 = none)
-    max_bubbles: int = ranged(4, 0, 64)                   # oldest free bubble is dropped beyond this
-    floor_z: float = ranged(0.0, -100.0, 100.0)           # a bubble touching this height is removed, m
-    air_mass: bool = False                                # entrained air in each particle's inertia (core/inertia.py)
-    air_wavenumber: float = ranged(0.0, 0.0, 1e5)         # k of that air, 1/m; 0 = the mesh's shortest wave pi/dx_i
+    refill_z: float | None = ranged(None, -100.0, 100.0, "the tool's wands tracked below this height refill, m")
+    refill_hold_s: float = ranged(0.0, 0.0, 60.0, "... once held below refill_z this long, s")
+    refill_after_absent_s: float | None = ranged(None, 0.0, 86400.0, "both wands untracked this long refill, s")
+    refill_rate: float = ranged(0.0, 0.0, 1.0, "solution level per second trickled back in (0 = none)")
+    max_bubbles: int = ranged(4, 0, 64, "oldest free bubble is dropped beyond this")
+    air_mass: bool = ranged(False, description="entrained air in each particle's inertia (core/inertia.py)")
+    air_wavenumber: float = ranged(0.0, 0.0, 1e5, "k of that air, 1/m; 0 = the mesh's shortest wave pi/dx_i")
     # wand input limits (checked_control) and how the wire follows the wands
-    workspace_radius: float = ranged(20.0, 1.0, 1e4)      # a wand farther than this from the origin is rejected, m
-    max_input_speed: float = ranged(1000.0, 1.0, 1e5)     # a wand velocity above this is rejected, m/s
-    max_rope_stretch: float = ranged(0.02, 0.0, 1.0)      # two-wand: tips at most wire_top_length x (1 + this) apart,
-    # and no rope segment longer than its rest length x (1 + this)
-    max_tip_speed: float = ranged(15.0, 0.1, 1000.0)      # wire tips (ring centre) move at most this fast to the wands,
-    # m/s: a tracking jump is caught up at this speed (2 m in ~0.13 s), an ordinary 10 m/s flick is followed exactly
+    workspace_radius: float = ranged(20.0, 1.0, 1e4, "a wand farther than this from the origin is rejected, m")
+    max_input_speed: float = ranged(1000.0, 1.0, 1e5, "a wand velocity above this is rejected, m/s")
+    max_rope_stretch: float = ranged(0.02, 0.0, 1.0, "two-wand: tips at most wire_top_length x (1 + this) apart, "
+                                                     "no rope segment longer than its rest length x (1 + this)")
+    max_tip_speed: float = ranged(15.0, 0.1, 1000.0, "wire tips (ring centre) move at most this fast to the wands, "
+                                                     "m/s")
+    # a tracking jump is caught up at this speed (2 m in ~0.13 s), an ordinary 10 m/s flick is followed exactly
+    # the scene's shared constants: H_wire (two-wand hanging depth), g (rope), w_e (initial thickness), floor_z
+    physics: Physics = section(Physics, "The scene's physics section (set by load_scene, not a tool key)")
 
 
 # ------------------------------------------------------------------------------------------ wand input
@@ -459,7 +461,8 @@ class Rope:
         self.max_span = float(params.wire_top_length) * (1.0 + float(params.max_rope_stretch))
         left, right = _clamp_span(_start_point(params, "left0"), _start_point(params, "right0"), self.max_span)
         span = np.array([params.wire_top_length, 0.0, 0.0])
-        bottom_len = _polyline_length(_parabola(np.zeros(3), span, params.wire_height, self.half))
+        bottom_len = _polyline_length(_parabola(np.zeros(3), span, params.physics.h_wire, self.half))
+        self.g = np.array(params.physics.g, dtype=np.float64)
         self.rest = np.concatenate([np.full(self.half, params.wire_top_length / self.half),
                                     np.full(self.half, bottom_len / self.half)])
         self.limit = self.rest * (1.0 + float(params.max_rope_stretch))
@@ -500,7 +503,7 @@ class Rope:
         for s in range(1, n + 1):
             t = s / n
             _rope_substep(points, prev, self.rest, self.limit, self.half, (1 - t) * self.left + t * left,
-                          (1 - t) * self.right + t * right, GRAVITY, h, p.rope_damping, p.rope_iterations,
+                          (1 - t) * self.right + t * right, self.g, h, p.rope_damping, p.rope_iterations,
                           self.limit_rounds, LIMIT_SLACK, float(p.max_tip_speed) * h)
         if not (np.all(np.isfinite(points)) and np.all(np.isfinite(prev))):
             raise FilmError("the rope became non-finite; its state is left as it was")
@@ -794,12 +797,34 @@ def film_mesh(wire: np.ndarray, n_target: int) -> FilmMesh:
     return FilmMesh(np.ascontiguousarray(np.concatenate([bx, xi])), np.ascontiguousarray(tri, np.int32), u, spacing)
 
 
+LOCATE_CANDIDATES = 8   # simplices (nearest by centroid) tried per query point before the exhaustive search
+LOCATE_EPS = 100.0 * np.finfo(np.float64).eps   # barycentric tolerance, as scipy find_simplex's default
+
+
+def _locate(tri: Delaunay, query: np.ndarray) -> np.ndarray:
+    """find_simplex: each point tests the LOCATE_CANDIDATES simplices with the nearest centroids, the rest test
+    every simplex. scipy's directed walk took 6-16 s on a deformed wire's near-cocircular boundary points (the
+    simulator froze at every new film) and the exhaustive search alone ~1.4 s on fig11b's 25k points."""
+    k = min(LOCATE_CANDIDATES, tri.simplices.shape[0])
+    _, cand = cKDTree(tri.points[tri.simplices].mean(axis=1)).query(query, k=k)
+    cand = cand.reshape(query.shape[0], k)
+    t = tri.transform[cand]                                           # (Q, k, 3, 2)
+    bary = np.einsum("qkij,qkj->qki", t[:, :, :2, :], query[:, None, :] - t[:, :, 2, :])
+    w = np.concatenate([bary, 1.0 - bary.sum(axis=2, keepdims=True)], axis=2)
+    inside = np.all(w >= -LOCATE_EPS, axis=2)
+    found = inside.any(axis=1)
+    simplex = np.where(found, cand[np.arange(query.shape[0]), np.argmax(inside, axis=1)], -1)
+    if not found.all():
+        simplex[~found] = tri.find_simplex(query[~found], bruteforce=True)
+    return simplex
+
+
 def _boundary_interpolation(points: np.ndarray, values: np.ndarray, query: np.ndarray) -> np.ndarray:
     """Piecewise-linear interpolation of boundary values at 2D query points (0 outside their hull)."""
     if query.shape[0] == 0:
         return np.zeros(0)
     tri = Delaunay(points)
-    simplex = tri.find_simplex(query)
+    simplex = _locate(tri, query)
     inside = simplex >= 0
     out = np.zeros(query.shape[0])
     t = tri.transform[simplex[inside]]
@@ -830,11 +855,12 @@ def initial_thickness(params: ToolParams) -> float:
 
     With the paper's area weight w_e (mm^3 of liquid per particle at the paper's resolution),
     e0 = w_e * 1 mm^3 / PAPER_PARTICLE_AREA_M2 (w_e 0.02 / 0.03 / 0.05 -> 0.63 / 0.94 / 1.56 um);
-    with w_e null, `thickness0`.
+    with physics.w_e null, `thickness0`.
     """
-    if params.w_e is None:
+    w_e = params.physics.w_e
+    if w_e is None:
         return float(params.thickness0)
-    return float(params.w_e) * WATER_UNIT_M3 / PAPER_PARTICLE_AREA_M2
+    return float(w_e) * WATER_UNIT_M3 / PAPER_PARTICLE_AREA_M2
 
 
 def film_arrays(wire: np.ndarray, params: ToolParams, level: float) -> FilmArrays:

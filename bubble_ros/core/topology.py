@@ -1,15 +1,19 @@
-"""Topology in one place: springs from triangles, CSR one-rings, films concatenated, compaction, zipping.
+"""Topology in one place: springs from triangles, CSR one-rings, films concatenated, compaction, pinch-off
+(zipping a film into a bubble, filling its seam).
 
 All vectorised numpy (sort/unique/bincount), no per-vertex Python loops, so 100k particles build fast.
 Every function returns a new Model (generation bumped by the caller's argument) and a matching State.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from bubble_ros.core.errors import FilmError
+from bubble_ros.core.geometry import film_volumes, update_thickness, voronoi_areas
 from bubble_ros.core.model import FilmState, Model, State
 
 
@@ -122,40 +126,16 @@ def append_film(
         np.concatenate([model.film_of_vertex, np.full(n_new, k, np.int32)]),
         k + 1,
     )
-    new_state = State(
-        x=np.concatenate([state.x, x]),
-        v=np.concatenate([state.v, np.zeros((n_new, 3))]),
-        water=np.concatenate([state.water, water]),
-        thickness=np.concatenate([state.thickness, np.zeros(n_new)]),
-        air=np.concatenate([state.air, np.zeros((n_new, 3))]),
-        alive=np.concatenate([state.alive, np.ones(n_new, bool)]),
-        film_state=np.concatenate([state.film_state, np.array([FilmState.ATTACHED], np.uint8)]),
-        film_age=np.concatenate([state.film_age, [0.0]]),
-        film_volume0=np.concatenate([state.film_volume0, [0.0]]),
-        time=state.time,
-        film_burst_deadline=np.concatenate([state.film_burst_deadline, [0.0]]),
-    )
-    _carry_extras(state, new_state, np.arange(off), n_new, kept_films=np.arange(k), n_new_films=1)
+    new_state = state.appended(n_new, 1, x=x, water=water, film_state=np.array([FilmState.ATTACHED], np.uint8))
     return new_model, new_state
-
-
-def _carry_extras(old: State, new: State, kept: np.ndarray, n_new: int, kept_films: np.ndarray,
-                  n_new_films: int) -> None:
-    """Copy per-frame geometry and droplets of kept vertices/films into new (new entries zero)."""
-    pad = np.zeros(n_new)
-    new.area = np.concatenate([old.area[kept] if old.area.shape[0] else np.zeros(kept.shape[0]), pad])
-    nrm = old.normal[kept] if old.normal.shape[0] else np.zeros((kept.shape[0], 3))
-    new.normal = np.concatenate([nrm, np.zeros((n_new, 3))])
-    vol = old.film_volume[kept_films] if old.film_volume.shape[0] else np.zeros(kept_films.shape[0])
-    new.film_volume = np.concatenate([vol, np.zeros(n_new_films)])
-    new.droplet_x, new.droplet_v, new.droplet_r = old.droplet_x, old.droplet_v, old.droplet_r
 
 
 def compact(model: Model, state: State, generation: int,
             remap: np.ndarray | None = None) -> tuple[Model, State, np.ndarray]:
     """Drop dead vertices (state.alive False), their springs and triangles, and films left empty.
 
-    Returns the new Model, State and the old→new vertex index (-1 for dropped vertices).
+    Returns the new Model, State (re-indexed by State.remapped, the one place) and the old→new vertex index
+    (-1 for dropped vertices).
 
     `remap` (optional, N) merges vertex i into remap[i] first (zipping); merged masses and water add up.
     Springs whose ends merge vanish; springs that become duplicates keep the first rest length.
@@ -184,7 +164,6 @@ def compact(model: Model, state: State, generation: int,
     m_new = keep.shape[0]
     sources = np.flatnonzero(idx >= 0)
     mass = np.bincount(idx[sources], weights=model.mass[sources], minlength=m_new)
-    water = np.bincount(idx[sources], weights=state.water[sources], minlength=m_new)
     inv_mass = np.where(model.inv_mass[keep] > 0.0, 1.0 / np.maximum(mass, 1e-300), 0.0)
 
     films_kept = np.unique(model.film_of_vertex[keep])
@@ -197,15 +176,119 @@ def compact(model: Model, state: State, generation: int,
         mass, inv_mass, b_idx[b_ok], model.boundary_wire[b_ok],
         film_new[model.film_of_vertex[keep]].astype(np.int32), films_kept.shape[0],
     )
-    new_state = State(
-        x=state.x[keep].copy(), v=state.v[keep].copy(), water=water,
-        thickness=state.thickness[keep].copy(), air=state.air[keep].copy(), alive=np.ones(m_new, bool),
-        film_state=state.film_state[films_kept].copy(), film_age=state.film_age[films_kept].copy(),
-        film_volume0=state.film_volume0[films_kept].copy(), time=state.time,
-        film_burst_deadline=state.film_burst_deadline[films_kept].copy(),
-    )
-    _carry_extras(state, new_state, keep, 0, kept_films=films_kept, n_new_films=0)
+    new_state = state.remapped(keep, idx, films_kept)
     return new_model, new_state, idx
+
+
+SLIVER_AREA = 0.25     # a fresh bubble's vertex with less Voronoi area than this × the film's median merges
+MERGE_PASSES = 3       # rounds of that merging (a pass skips the rings of the vertices it merged)
+
+
+def small_vertex_merges(model: Model, x: np.ndarray, area: np.ndarray, film: int,
+                        fraction: float = SLIVER_AREA) -> np.ndarray:
+    """remap for `compact` merging each vertex of `film` whose Voronoi area is below `fraction` × the film's
+    median into its nearest neighbour: the zipped seam's ends and slivers, light (little entrained air) and
+    thick (E grows with thickness) particles whose ω² was 7–60× the film's median and set the whole frame's
+    substeps. No vertex both merges and receives in one pass. Identity where nothing merges."""
+    n = model.n_particles
+    remap = np.arange(n)
+    mine = model.film_of_vertex == film
+    if not mine.any():
+        return remap
+    small = np.flatnonzero(mine & (area < fraction * float(np.median(area[mine]))))
+    busy = np.zeros(n, bool)
+    for i in small[np.argsort(area[small], kind="stable")]:
+        ring = model.ring_nbr[model.ring_ptr[i]:model.ring_ptr[i + 1]]
+        if busy[i] or ring.shape[0] == 0:
+            continue
+        remap[i] = int(ring[np.argmin(np.linalg.norm(x[ring] - x[i], axis=1))])
+        busy[i] = busy[remap[i]] = True
+        busy[ring] = True
+    return remap
+
+
+def pinch_off(model: Model, state: State, k: int, generation: int,
+              water_density: float) -> tuple[Model, State, np.ndarray]:
+    """Zip film k's boundary (vertex j with 2M-j) into a seam: the film becomes a closed, free BUBBLE with
+    outward normals and its enclosed volume as film_volume0; the zipped band is topped up to the thickness the
+    seam had on the wire (fill_seam). Its vertices with slivers of area merge into a neighbour first
+    (small_vertex_merges). Returns the new Model, State and the old→new index, as compact."""
+    b = model.boundary
+    n_b = b.shape[0]
+    half = n_b // 2
+    keep_side, drop_side = b[1:half], b[n_b - 1:half:-1]
+    state.x[keep_side] = 0.5 * (state.x[keep_side] + state.x[drop_side])
+    state.v[keep_side] = 0.5 * (state.v[keep_side] + state.v[drop_side])
+    remap = np.arange(model.n_particles)
+    remap[drop_side] = keep_side
+    a, e = int(model.film_offsets[k]), int(model.film_offsets[k + 1])
+    inv_mass = model.inv_mass.copy()
+    inv_mass[a:e] = 1.0 / model.mass[a:e]
+    seam = np.zeros(model.n_particles, bool)
+    seam[b[: half + 1]] = True
+    seam_thickness = state.thickness.copy()        # thickness the seam had on the wire (pair mean)
+    seam_thickness[keep_side] = 0.5 * (state.thickness[keep_side] + state.thickness[drop_side])
+    unzipped = dataclasses.replace(model, inv_mass=inv_mass, boundary=np.zeros(0, np.int32),
+                                   boundary_wire=np.zeros(0))
+    new_model, new_state, index = compact(unzipped, state, generation, remap=remap)
+    lonely = np.diff(new_model.vt_ptr) == 0      # zipping can leave a vertex without triangles: drop it
+    if lonely.any():
+        new_state.alive[lonely] = False
+        new_model, new_state, second = compact(new_model, new_state, generation)
+        index = np.where(index >= 0, second[np.maximum(index, 0)], -1)
+    def film_now() -> int:
+        """Film k's index after the compactions (a bursting film's last, triangle-less particles may be gone)."""
+        return int(new_model.film_of_vertex[index[a + int(np.argmax(index[a:e] >= 0))]])
+
+    for _ in range(MERGE_PASSES):                # the seam's ends and slivers merge into a neighbour
+        area = voronoi_areas(new_state.x, new_model.triangles, new_model.vt_ptr, new_model.vt_tri)
+        merges = small_vertex_merges(new_model, new_state.x, area, film_now())
+        moved = merges != np.arange(new_model.n_particles)
+        if not moved.any():
+            break
+        receivers = np.zeros(new_model.n_particles, bool)
+        receivers[merges[moved]] = True
+        new_model, new_state, third = compact(new_model, new_state, generation, remap=merges)
+        seam |= (index >= 0) & receivers[np.maximum(index, 0)]     # their springs get rest = length below
+        index = np.where(index >= 0, third[np.maximum(index, 0)], -1)
+    k = film_now()
+    seam_old = np.flatnonzero(seam & (index >= 0))
+    seam_idx = index[seam_old]
+    seam_new = np.zeros(new_model.n_particles, bool)
+    seam_new[seam_idx] = True
+    touch = seam_new[new_model.spring_i] | seam_new[new_model.spring_j]
+    x = new_state.x
+    si, sj = new_model.spring_i[touch], new_model.spring_j[touch]
+    new_model.rest_length[touch] = np.linalg.norm(x[sj] - x[si], axis=1)
+    new_model.ring_rest[:] = new_model.rest_length[new_model.ring_spring]
+    vol = film_volumes(x, new_model.triangles, new_model.film_of_vertex, new_model.n_films)[k]
+    if vol < 0.0:
+        mine = new_model.film_of_vertex[new_model.triangles[:, 0]] == k
+        new_model.triangles[mine] = new_model.triangles[mine][:, [0, 2, 1]]
+        vol = -vol
+    band = np.zeros(new_model.n_particles, bool)      # the seam and its one ring: the zipped triangles
+    band[si] = band[sj] = True
+    before = np.zeros(new_model.n_particles)
+    np.maximum.at(before, index[index >= 0], seam_thickness[index >= 0])
+    band_idx = np.flatnonzero(band)
+    fill_seam(new_model, new_state, band_idx, before[band_idx], water_density)
+    new_state.film_state[k] = FilmState.BUBBLE
+    new_state.film_volume0[k] = vol
+    return new_model, new_state, index
+
+
+def fill_seam(model: Model, state: State, seam: np.ndarray, thickness: np.ndarray, water_density: float) -> None:
+    """Seam particles keep the liquid of the vertices merged into them; the zipped band is topped up
+    from the wire's Plateau border to the thickness it had before pinch-off (its triangles are stretched)."""
+    area = voronoi_areas(state.x, model.triangles, model.vt_ptr, model.vt_tri)
+    water = np.maximum(state.water[seam], thickness * area[seam])
+    extra = water - state.water[seam]
+    state.water[seam] = water
+    model.mass[seam] += water_density * extra
+    free = model.inv_mass[seam] > 0.0
+    model.inv_mass[seam[free]] = 1.0 / model.mass[seam[free]]
+    state.area = area
+    update_thickness(state.water, area, state.thickness)
 
 
 def surface_pieces(n: int, triangles: np.ndarray) -> np.ndarray:

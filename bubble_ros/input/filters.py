@@ -13,6 +13,7 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
+from bubble_ros.core.params import check_fields, ranged
 from bubble_ros.input.errors import InputError
 
 
@@ -48,61 +49,51 @@ def bspline_weights(u: float) -> np.ndarray:
     return np.array([u ** 3, u ** 2, u, 1.0]) @ BSPLINE_M
 
 
-def _check(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> None:
-    ok = (lo < value if lo_open else lo <= value) and value <= hi and math.isfinite(value)
-    if not ok:
-        lo_b = "(" if lo_open else "["
-        raise InputError(f"{name} must be in {lo_b}{lo}, {hi}], got {value}")
-
-
 @dataclass(frozen=True)
 class BSplineFoawParams:
     """Paper stabiliser: FOAW velocity → B-spline control points (lead-compensated) → pulled Euler integral."""
 
-    foaw_noise_m: float = 0.03        # FOAW noise bound d (3D distance of an inner sample to the window line)
-    foaw_max_window: int = 12         # longest FOAW window, samples
-    spline_u: float = 1.0             # evaluation point in the newest segment (1 = its end)
-    velocity_time_s: float = 0.0      # optional low-pass of the FOAW velocity (0 = off)
-    pull_time_s: float = 0.05         # time constant pulling the integrated wand back to the spline
+    foaw_noise_m: float = ranged(0.03, 1e-4, 1.0, "FOAW noise bound d: largest distance (m) of an inner sample "
+                                 "from the window's line before the window stops growing")
+    foaw_max_window: int = ranged(12, 1, 64, "Longest FOAW window, samples")
+    spline_u: float = ranged(1.0, 0.0, 1.0, "Evaluation point in the newest B-spline segment (1 = its end, "
+                                            "least lag)")
+    velocity_time_s: float = ranged(0.0, 0.0, 5.0, "Time constant of an optional low-pass of the FOAW velocity, "
+                                                   "s (0 = off)")
+    pull_time_s: float = ranged(0.05, 0.0, 10.0, "Time constant pulling the integrated wand back to the spline "
+                                                 "point, s")
 
     def __post_init__(self) -> None:
-        _check("foaw_noise_m", self.foaw_noise_m, 0.0, 1.0, lo_open=True)
-        _check("foaw_max_window", float(self.foaw_max_window), 1.0, 64.0)
-        _check("spline_u", self.spline_u, 0.0, 1.0)
-        _check("velocity_time_s", self.velocity_time_s, 0.0, 5.0)
-        _check("pull_time_s", self.pull_time_s, 0.0, 10.0)
+        check_fields(self, "", InputError)
 
 
 @dataclass(frozen=True)
 class OneEuroParams:
     """One Euro filter (defaults from Casiez et al. 2012)."""
 
-    min_cutoff_hz: float = 1.0
-    beta: float = 0.0
-    d_cutoff_hz: float = 1.0
+    min_cutoff_hz: float = ranged(1.0, 0.001, 1000.0, "One Euro minimum cutoff f_cmin, Hz: lower = smoother at "
+                                                    "rest, more lag")
+    beta: float = ranged(0.0, 0.0, 1000.0, "One Euro speed coefficient beta, s/m: higher = less lag in fast "
+                                           "strokes")
+    d_cutoff_hz: float = ranged(1.0, 0.001, 1000.0, "Cutoff of the One Euro derivative low-pass, Hz")
 
     def __post_init__(self) -> None:
-        _check("min_cutoff_hz", self.min_cutoff_hz, 0.0, 1000.0, lo_open=True)
-        _check("beta", self.beta, 0.0, 1000.0)
-        _check("d_cutoff_hz", self.d_cutoff_hz, 0.0, 1000.0, lo_open=True)
+        check_fields(self, "", InputError)
 
 
 @dataclass(frozen=True)
 class HoltParams:
     """Kinect SDK NUI_TRANSFORM_SMOOTH_PARAMETERS defaults."""
 
-    smoothing: float = 0.5
-    correction: float = 0.5
-    prediction: float = 0.5           # frames
-    jitter_radius_m: float = 0.05
-    max_deviation_m: float = 0.04
+    smoothing: float = ranged(0.5, 0.0, 0.99, "Kinect SDK smoothing (0 = raw, towards 1 = smoother, more lag)")
+    correction: float = ranged(0.5, 0.0, 1.0, "Kinect SDK correction: how fast the estimate follows the raw data")
+    prediction: float = ranged(0.5, 0.0, 10.0, "Kinect SDK prediction, frames ahead")
+    jitter_radius_m: float = ranged(0.05, 1e-4, 1.0, "Kinect SDK jitter radius, m: smaller moves are damped")
+    max_deviation_m: float = ranged(0.04, 1e-4, 1.0, "Kinect SDK largest deviation of the estimate from the raw "
+                                                    "data, m")
 
     def __post_init__(self) -> None:
-        _check("smoothing", self.smoothing, 0.0, 0.99)
-        _check("correction", self.correction, 0.0, 1.0)
-        _check("prediction", self.prediction, 0.0, 10.0)
-        _check("jitter_radius_m", self.jitter_radius_m, 0.0, 1.0, lo_open=True)
-        _check("max_deviation_m", self.max_deviation_m, 0.0, 1.0, lo_open=True)
+        check_fields(self, "", InputError)
 
 
 def one_euro_alpha(dt_s: float, cutoff_hz: float) -> float:
@@ -405,29 +396,27 @@ class GateParams:
     predictor restarts at the measurement. R follows the Kinect depth model (axial a + b·z², lateral ratio).
     """
 
-    enabled: bool = True
-    accel_sigma_mps2: float = 3.5       # white-noise acceleration of the hand (process noise)
-    axial_sigma_m: float = 0.0015       # depth σ at zero range
-    axial_sigma_per_m2: float = 0.0015  # depth σ growth with range²
-    lateral_ratio: float = 0.5          # lateral σ ÷ axial σ
-    suspect_sigma_m: float = 0.06       # extra σ of a suspect sample (inferred bias, snaps), per axis
-    reject_at: float = 30.0             # Mahalanobis distance rejecting a trusted sample (teleports only)
-    suspect_reject_at: float = 4.0      # Mahalanobis distance rejecting a suspect sample
-    max_rejected: int = 3               # consecutive rejections before the predictor restarts
-    forearm_tolerance_m: float = 0.04   # |wrist−elbow| off the learned forearm length by more: suspect (0: off)
+    enabled: bool = ranged(True, description="Outlier gate (constant-velocity Kalman prediction per camera axis) "
+                                             "in front of every filter")
+    accel_sigma_mps2: float = ranged(3.5, 0.001, 1e4, "Gate process noise: white-noise acceleration of the hand, "
+                                                    "m/s^2")
+    axial_sigma_m: float = ranged(0.0015, 1e-5, 1.0, "Gate measurement noise: depth sigma at zero range, m")
+    axial_sigma_per_m2: float = ranged(0.0015, 0.0, 1.0, "Gate measurement noise: growth of the depth sigma with "
+                                                         "range^2, 1/m")
+    lateral_ratio: float = ranged(0.5, 0.001, 10.0, "Gate measurement noise: lateral sigma / axial sigma")
+    suspect_sigma_m: float = ranged(0.06, 0.0, 1.0, "Extra sigma per axis of a suspect sample (INFERRED, forearm "
+                                                    "off), m")
+    reject_at: float = ranged(30.0, 0.01, 1000.0, "Mahalanobis distance beyond which a trusted sample is replaced "
+                                                 "by the prediction (teleports only)")
+    suspect_reject_at: float = ranged(4.0, 0.01, 1000.0, "Mahalanobis distance beyond which a suspect sample is "
+                                                        "replaced by the prediction")
+    max_rejected: int = ranged(3, 0, 1000, "Rejections in a row after which the predictor restarts at the "
+                                           "measurement")
+    forearm_tolerance_m: float = ranged(0.04, 0.0, 1.0, "A TRACKED wrist whose |wrist - elbow| is off the learned "
+                                                        "forearm length by more is suspect, m (0 = check off)")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise InputError(f"enabled must be a bool, got {self.enabled!r}")
-        _check("accel_sigma_mps2", self.accel_sigma_mps2, 0.0, 1e4, lo_open=True)
-        _check("axial_sigma_m", self.axial_sigma_m, 0.0, 1.0, lo_open=True)
-        _check("axial_sigma_per_m2", self.axial_sigma_per_m2, 0.0, 1.0)
-        _check("lateral_ratio", self.lateral_ratio, 0.0, 10.0, lo_open=True)
-        _check("suspect_sigma_m", self.suspect_sigma_m, 0.0, 1.0)
-        _check("reject_at", self.reject_at, 0.0, 1000.0, lo_open=True)
-        _check("suspect_reject_at", self.suspect_reject_at, 0.0, 1000.0, lo_open=True)
-        _check("max_rejected", float(self.max_rejected), 0.0, 1000.0)
-        _check("forearm_tolerance_m", self.forearm_tolerance_m, 0.0, 1.0)
+        check_fields(self, "", InputError)
 
 
 class GateVerdict(IntEnum):

@@ -6,11 +6,11 @@ emulated by `timer_firings`) run the same code and publish the same wands, the h
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from bubble_ros.core.params import check_fields, ranged
 from bubble_ros.input.bodies import BodySelector, BodySelectorConfig
 from bubble_ros.input.errors import InputError
 from bubble_ros.input.skeleton import JOINT_NAMES, SkeletonFrame, make_frame
@@ -30,14 +30,11 @@ def timer_period_ns(period_s: float) -> int:
 class HoldConfig:
     """The hold timer: with no skeleton message for hold_after_s, held wands go out at hold_rate_hz."""
 
-    hold_after_s: float = 1.0
-    hold_rate_hz: float = 30.0
+    hold_after_s: float = ranged(1.0, 0.1, 60.0, "With no skeleton message for this long the wands are held, s")
+    hold_rate_hz: float = ranged(30.0, 1.0, 240.0, "Rate of the held wands, Hz")
 
     def __post_init__(self) -> None:
-        for name, lo, hi in (("hold_after_s", 0.1, 60.0), ("hold_rate_hz", 1.0, 240.0)):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
-                raise InputError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+        check_fields(self, "", InputError)
 
     @property
     def period_s(self) -> float:

@@ -7,6 +7,7 @@ from enum import Enum
 
 import numpy as np
 
+from bubble_ros.core.params import check_fields, ranged
 from bubble_ros.core.timeline import StampVerdict, StampWindow, StampWindowParams
 from bubble_ros.input.errors import InputError
 from bubble_ros.input.filters import (
@@ -53,12 +54,6 @@ def _vec3(name: str, value: tuple[float, ...]) -> np.ndarray:
     return arr
 
 
-def _in_range(name: str, value: float, lo: float, hi: float, lo_open: bool = False) -> None:
-    ok = math.isfinite(value) and (lo < value if lo_open else lo <= value) and value <= hi
-    if not ok:
-        raise InputError(f"{name} must be in {'(' if lo_open else '['}{lo}, {hi}], got {value}")
-
-
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw)·Ry(pitch)·Rx(roll) (fixed axes x, y, z, as ROS)."""
     cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
@@ -90,17 +85,29 @@ class StabilizerConfig:
     camera_rotation: RotationInput = RotationInput.RPY
     camera_rpy_rad: tuple[float, float, float] = (1.5707963267948966, 0.0, 1.5707963267948966)
     camera_quaternion_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
-    scale: float = 1.0
+    scale: float = ranged(1.0, 0.01, 100.0, "World metres per camera unit (world = scale * R * camera + "
+                                            "translation)")
     volume_min_m: tuple[float, float, float] = (-2.0, -2.5, 0.0)
     volume_max_m: tuple[float, float, float] = (2.0, 2.5, 3.0)
-    max_speed_mps: float = 8.0
-    max_accel_mps2: float = 150.0
-    max_gap_s: float = 0.5
+    max_speed_mps: float = ranged(8.0, 0.01, 100.0, "Fastest plausible wand speed, m/s; a faster step is clamped "
+                                                   "(speed_clamped)")
+    max_accel_mps2: float = ranged(150.0, 0.01, 1e5, "Largest plausible wand acceleration, m/s^2; more is clamped "
+                                                    "(accel_clamped)")
+    max_gap_s: float = ranged(0.5, 0.001, 3600.0, "A hand unseen for longer than this restarts its filter "
+                                                  "(gap_reset), s")
+    reacquire_speed_mps: float = ranged(3.0, 0.01, 100.0, "After a hold, gap, resync or body switch the wand "
+                                                         "glides back onto the hand at most this much faster "
+                                                         "than the hand moves, m/s")
+    glide_after_s: float = ranged(0.1, 0.0, 10.0, "Only a hold longer than this ends in a glide; a shorter "
+                                                  "dropout is caught up under the speed clamp, s")
     # Stamp window (core/timeline.py): further ahead of the node clock is rejected; a longer jump back
     # re-synchronises (filters reset) instead of being rejected forever.
-    future_margin_s: float = 2.0
-    reset_gap_s: float = 0.5
-    inferred_weight: float = 0.3
+    future_margin_s: float = ranged(2.0, 0.001, 86400.0, "A skeleton stamped further ahead of this node's clock "
+                                                         "is rejected (stamp_future), s")
+    reset_gap_s: float = ranged(0.5, 0.001, 3600.0, "A stamp jump back longer than this re-synchronises: filters "
+                                                    "reset (stamp_resync), s")
+    inferred_weight: float = ranged(0.3, 0.001, 1.0, "Weight of an INFERRED wrist sample without the gate "
+                                                   "(tracked = 1)")
     # One Euro behind the outlier gate is the default: it dominates the paper's B-spline+FOAW on the
     # jitter-lag plane (docs/input.md, bench_input). The tuned beta differs from the published (1 Hz, 0).
     method: FilterMethod = FilterMethod.ONE_EURO
@@ -116,32 +123,17 @@ class StabilizerConfig:
     rest_right_m: tuple[float, float, float] = (-0.35, 0.3, 1.3)
 
     def __post_init__(self) -> None:
+        check_fields(self, "", InputError)      # ranges, enums (camera_rotation, method), nested params types
         _vec3("camera_translation_m", self.camera_translation_m)
         _vec3("camera_rpy_rad", self.camera_rpy_rad)
-        if not isinstance(self.camera_rotation, RotationInput):
-            raise InputError(f"camera_rotation must be a RotationInput (rpy, quaternion), got {self.camera_rotation!r}")
         q = np.asarray(self.camera_quaternion_xyzw, dtype=np.float64)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or float(np.linalg.norm(q)) < 1e-9:
             raise InputError(f"camera_quaternion_xyzw must be 4 finite numbers (x, y, z, w) of nonzero "
                              f"norm, got {self.camera_quaternion_xyzw!r}")
-        _in_range("scale", self.scale, 0.01, 100.0)
         lo, hi = _vec3("volume_min_m", self.volume_min_m), _vec3("volume_max_m", self.volume_max_m)
         if not np.all(lo < hi):
             raise InputError(f"volume_min_m must be < volume_max_m on every axis, got {self.volume_min_m} "
                              f"and {self.volume_max_m}")
-        _in_range("max_speed_mps", self.max_speed_mps, 0.0, 100.0, lo_open=True)
-        _in_range("max_accel_mps2", self.max_accel_mps2, 0.0, 1e5, lo_open=True)
-        _in_range("max_gap_s", self.max_gap_s, 0.001, 3600.0)
-        _in_range("future_margin_s", self.future_margin_s, 0.001, 86400.0)
-        _in_range("reset_gap_s", self.reset_gap_s, 0.001, 3600.0)
-        _in_range("inferred_weight", self.inferred_weight, 0.0, 1.0, lo_open=True)
-        if not isinstance(self.method, FilterMethod):
-            raise InputError(f"method must be a FilterMethod ({', '.join(m.name for m in FilterMethod)}), "
-                             f"got {self.method!r}")
-        for name, typ in (("bspline", BSplineFoawParams), ("one_euro", OneEuroParams), ("holt", HoltParams),
-                          ("gate", GateParams)):
-            if not isinstance(getattr(self, name), typ):
-                raise InputError(f"{name} must be a {typ.__name__}")
         if not self.left_joint or not self.right_joint:
             raise InputError("left_joint and right_joint must name joints (e.g. wrist_left, wrist_right)")
         _vec3("rest_left_m", self.rest_left_m)
@@ -198,15 +190,23 @@ class _Hand:
         self.raw = rest.copy()
         self.smoothed = rest.copy()
         self.last_update_s: float | None = None   # time of the last measurement of this hand
+        self.last_output_s: float | None = None   # time of the last output, measured or held
+        self.gliding = False                      # the output is gliding back onto the hand (see _glide)
+        self.restarted = False                    # ... because the filter restarted (a glide however short the gap)
 
     def reset(self) -> None:
         self.filter.reset()
+        self.gliding = self.restarted = self.last_update_s is not None
         if self.gate is not None:
             self.gate.reset()
         self.forearm.reset()
 
-    def held(self) -> WandState:
+    def held(self, t_s: float | None = None) -> WandState:
+        """The last output, not moving; the next measurement glides back onto the hand instead of jumping."""
         self.velocity = np.zeros(3)
+        self.gliding = self.gliding or self.last_update_s is not None
+        if t_s is not None:
+            self.last_output_s = t_s
         return WandState(self.position.copy(), self.velocity.copy(), self.raw.copy(), self.smoothed.copy(), False)
 
 
@@ -245,8 +245,8 @@ class WandStabilizer:
         if verdict is StampVerdict.RESYNC:
             for hand in (self._left, self._right):
                 hand.reset()
-                if hand.last_update_s is not None:   # as after a gap: slew from the held pose, no jump
-                    hand.last_update_s = -MAX_CLAMP_DT_S
+                if hand.last_update_s is not None:   # as after a gap: glide from the held pose, no jump
+                    hand.last_update_s = hand.last_output_s = -MAX_CLAMP_DT_S
             self._t0_ns = None
         if self._t0_ns is None:
             self._t0_ns = stamp_ns
@@ -275,7 +275,8 @@ class WandStabilizer:
         """No body this frame: both wands hold (tracked=False); None before any body or for a bad stamp."""
         if self._body_id is None or not self._accept_stamp(int(stamp_ns), now_ns):
             return None
-        return WandEstimate(int(stamp_ns), self._body_id, self._left.held(), self._right.held())
+        t_s = (int(stamp_ns) - self._t0_ns) * 1e-9  # type: ignore[operator]
+        return WandEstimate(int(stamp_ns), self._body_id, self._left.held(t_s), self._right.held(t_s))
 
     def _forearm_consistent(self, hand: _Hand, frame: SkeletonFrame, elbow: str, p_cam: np.ndarray) -> bool:
         """Tracked wrist: does |wrist − elbow| match the learned forearm? (True if the elbow is unusable.)"""
@@ -293,20 +294,20 @@ class WandStabilizer:
     def _update_hand(self, hand: _Hand, frame: SkeletonFrame, joint: str, elbow: str, t_s: float) -> WandState:
         if not frame.has_joint(joint):
             self.counters["missing_joint"] += 1
-            return hand.held()
+            return hand.held(t_s)
         i = frame.index(joint)
         p_cam = frame.positions[i].astype(np.float64)
         state = int(frame.tracking_state[i])
         if not np.all(np.isfinite(p_cam)):
             self.counters["nonfinite"] += 1
-            return hand.held()
+            return hand.held(t_s)
         if state == TrackingState.NOT_TRACKED:
             self.counters["not_tracked"] += 1
-            return hand.held()
+            return hand.held(t_s)
         p = self.camera_to_world(p_cam)
         if np.any(p < self._lo) or np.any(p > self._hi):
             self.counters["out_of_volume"] += 1
-            return hand.held()
+            return hand.held(t_s)
         weight = 1.0
         if state == TrackingState.INFERRED:
             self.counters["inferred"] += 1
@@ -325,14 +326,36 @@ class WandStabilizer:
         pos, vel = hand.filter.update(t_s, p_in, weight)
         hand.raw = p
         hand.smoothed = hand.filter.smoothed
-        if hand.last_update_s is not None:
-            # clamps use the time since this hand's last measurement, at most MAX_CLAMP_DT_S, so after a
-            # gap or a body switch the wand slews from where it was held instead of jumping
+        last = hand.last_update_s
+        back = last is not None and hand.last_output_s != last                  # the first measurement after a hold
+        if back and hand.gliding and not hand.restarted and t_s - (last or 0.0) <= self.config.glide_after_s:
+            hand.gliding = False            # a dropout of a frame or two: the hand is about where it was
+        if hand.gliding:
+            # back after a hold, gap, resync or body switch: the held pose glides onto the hand (a wire that
+            # jumped to a re-found hand would whip the film at tens of m/s)
+            last = hand.last_output_s if hand.last_output_s is not None else hand.last_update_s
+            pos, vel = self._glide(hand, pos, vel, min(max(t_s - (last if last is not None else t_s), 1e-6),
+                                                       MAX_CLAMP_DT_S))
+        elif hand.last_update_s is not None:
+            # clamps use the time since this hand's last measurement, at most MAX_CLAMP_DT_S
             dt = min(max(t_s - hand.last_update_s, 1e-6), MAX_CLAMP_DT_S)
             pos, vel = self._clamp(hand, pos, vel, dt)
         hand.position, hand.velocity = pos, vel
-        hand.last_update_s = t_s
+        hand.last_update_s = hand.last_output_s = t_s
         return WandState(pos.copy(), vel.copy(), p.copy(), hand.smoothed.copy(), True)
+
+    def _glide(self, hand: _Hand, pos: np.ndarray, vel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Move the output toward the filtered pose at most reacquire_speed + the hand's speed (capped at
+        max_speed) over dt; the velocity reported is the glide's own. Gliding ends on reaching the hand."""
+        c = self.config
+        speed = min(c.reacquire_speed_mps + float(np.linalg.norm(vel)), c.max_speed_mps)
+        step = pos - hand.position
+        step_norm = float(np.linalg.norm(step))
+        if step_norm <= speed * dt:
+            hand.gliding = hand.restarted = False
+            return self._clamp(hand, pos, vel, dt)
+        moved = step * (speed * dt / step_norm)
+        return hand.position + moved, moved / dt
 
     def _clamp(self, hand: _Hand, pos: np.ndarray, vel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Speed clamp on velocity and on the position step, acceleration clamp on the velocity change."""

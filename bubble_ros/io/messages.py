@@ -9,7 +9,7 @@ import array
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import SupportsIndex
+from typing import TYPE_CHECKING, SupportsIndex
 
 import numpy as np
 from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, Wand, WandPair
@@ -18,9 +18,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 
 from bubble_ros.core.model import Control
+from bubble_ros.io.shapes import (
+    ArrayField,
+    DropletsMsgLike,
+    FilmLike,
+    FilmMeshMsgLike,
+    FilmTopologyMsgLike,
+    SkeletonLike,
+    SkeletonMsgLike,
+    StampLike,
+    XyzLike,
+)
 
-# A numeric array field as a message holds it: array.array (rclpy), ndarray (rosbags), bytes for uint8[] (rclpy).
-ArrayField = array.array | np.ndarray | bytes | bytearray | memoryview
+if TYPE_CHECKING:  # for the annotations only: msg_to_skeleton imports SkeletonFrame where it builds one
+    from bubble_ros.input.skeleton import SkeletonFrame
+    from bubble_ros.input.stabilizer import WandEstimate, WandState
 
 NS_PER_S = 1_000_000_000
 
@@ -36,7 +48,7 @@ def ns_to_stamp(stamp_ns: int) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
-def stamp_to_ns(stamp: Time) -> int:
+def stamp_to_ns(stamp: StampLike) -> int:
     """builtin_interfaces/Time -> integer nanoseconds."""
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
@@ -74,7 +86,7 @@ def read_uint8(field: ArrayField | Iterable[SupportsIndex]) -> np.ndarray:
 
 # --- skeleton -------------------------------------------------------------------------------------
 
-def skeleton_to_msg(frame, frame_id: str) -> Skeleton:
+def skeleton_to_msg(frame: SkeletonLike, frame_id: str) -> Skeleton:
     """SkeletonFrame -> Skeleton message."""
     msg = Skeleton()
     msg.header.stamp = ns_to_stamp(frame.stamp_ns)
@@ -87,7 +99,7 @@ def skeleton_to_msg(frame, frame_id: str) -> Skeleton:
     return msg
 
 
-def msg_to_skeleton(msg: Skeleton, require_finite: bool = False):
+def msg_to_skeleton(msg: SkeletonMsgLike, require_finite: bool = False) -> SkeletonFrame:
     """Skeleton message -> SkeletonFrame; raises InputError when the arrays disagree in length, or with
     `require_finite` (a viewer) when a joint position is NaN or inf (the stabilizer judges joints one by one)."""
     from bubble_ros.input.errors import InputError
@@ -121,7 +133,7 @@ def _point(p: np.ndarray) -> Point:
     return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
-def _wand_msg(state) -> Wand:
+def _wand_msg(state: WandState) -> Wand:
     wand = Wand()
     wand.pose.position = _point(state.position)
     wand.pose.orientation.w = 1.0
@@ -133,7 +145,7 @@ def _wand_msg(state) -> Wand:
     return wand
 
 
-def wands_to_msg(estimate, frame_id: str) -> WandPair:
+def wands_to_msg(estimate: WandEstimate, frame_id: str) -> WandPair:
     """WandEstimate -> WandPair message."""
     msg = WandPair()
     msg.header.stamp = ns_to_stamp(estimate.stamp_ns)
@@ -144,11 +156,11 @@ def wands_to_msg(estimate, frame_id: str) -> WandPair:
     return msg
 
 
-def _xyz(p) -> np.ndarray:
+def _xyz(p: XyzLike) -> np.ndarray:
     return np.array([p.x, p.y, p.z], dtype=np.float64)
 
 
-def _finite_xyz(p, what: str, dtype: type = np.float64) -> np.ndarray:
+def _finite_xyz(p: XyzLike, what: str, dtype: type = np.float64) -> np.ndarray:
     """(x, y, z) of a Point/Vector3 field; InputError naming the field when one is NaN or inf (as `dtype`:
     float32 for a viewer, where 1e300 is inf)."""
     from bubble_ros.input.errors import InputError
@@ -175,7 +187,7 @@ def msg_to_control(msg: WandPair) -> Control:
 
 # --- film -----------------------------------------------------------------------------------------
 
-def snapshot_to_mesh_msg(snap, stamp_ns: int, frame_id: str) -> FilmMesh:
+def snapshot_to_mesh_msg(snap: FilmLike, stamp_ns: int, frame_id: str) -> FilmMesh:
     """FilmSnapshot -> FilmMesh (per-frame vertex data; triangles go on the topology topic)."""
     msg = FilmMesh()
     msg.header.stamp = ns_to_stamp(stamp_ns)
@@ -192,7 +204,7 @@ def snapshot_to_mesh_msg(snap, stamp_ns: int, frame_id: str) -> FilmMesh:
     return msg
 
 
-def snapshot_to_topology_msg(snap, stamp_ns: int, frame_id: str) -> FilmTopology:
+def snapshot_to_topology_msg(snap: FilmLike, stamp_ns: int, frame_id: str) -> FilmTopology:
     msg = FilmTopology()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = frame_id
@@ -202,7 +214,7 @@ def snapshot_to_topology_msg(snap, stamp_ns: int, frame_id: str) -> FilmTopology
     return msg
 
 
-def snapshot_to_droplets_msg(snap, stamp_ns: int, frame_id: str) -> Droplets:
+def snapshot_to_droplets_msg(snap: FilmLike, stamp_ns: int, frame_id: str) -> Droplets:
     msg = Droplets()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = frame_id
@@ -312,7 +324,7 @@ def _sized(values: np.ndarray, count: int, what: str) -> np.ndarray:
     return values
 
 
-def msg_to_droplets(droplets: Droplets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def msg_to_droplets(droplets: DropletsMsgLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions (D,3), velocities (D,3), radii (D,) of a Droplets message; ValueError if they disagree in
     length, are not finite or a radius is negative."""
     positions = _finite(_rows(droplets.positions, 3, "droplet positions"), "droplet positions")
@@ -325,7 +337,8 @@ def msg_to_droplets(droplets: Droplets) -> tuple[np.ndarray, np.ndarray, np.ndar
     return positions, velocities, radii
 
 
-def mesh_msgs_to_view(mesh: FilmMesh, topology: FilmTopology, droplets: Droplets | None = None) -> MeshView:
+def mesh_msgs_to_view(mesh: FilmMeshMsgLike, topology: FilmTopologyMsgLike,
+                      droplets: DropletsMsgLike | None = None) -> MeshView:
     """Join a mesh with its topology (and droplets), checked: ValueError naming the first field whose
     generation, length, index range or finiteness is wrong, so a viewer never indexes out of range or
     draws NaN."""

@@ -5,13 +5,14 @@ latched topic stays latched and a best-effort one best effort; old bags get bubb
 """
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Sequence
 from enum import Enum
 
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosbags.interfaces import Qos
 
 from bubble_ros.io.bags import BagReader
@@ -19,7 +20,10 @@ from bubble_ros.io.errors import BagError
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.bag_recorder import TOPIC_QOS, _import_type
 from bubble_ros.nodes.params import Param, ParameterError, declare
+from bubble_ros.nodes.rates import RecordedPacing
 from bubble_ros.nodes.runner import run_node
+
+_FAST_BATCH = 20  # messages per tick with pacing=fast, then wait until the readers acknowledged them
 
 
 class Pacing(Enum):
@@ -49,6 +53,17 @@ def offer_for_topic(recorded: Sequence[Qos], fallback: QoSProfile) -> tuple[QoSP
         return qos.profile_from_bag(recorded[0]), OfferSource.RECORDED
     except ValueError:
         return fallback, OfferSource.UNUSABLE
+
+
+def keep_every_static_transform(profile: QoSProfile, recorded: int) -> QoSProfile:
+    """/tf_static as played: latched deep enough for every recorded TFMessage (up to tf2's listener depth).
+    Each came from a broadcaster of its own and a tf listener keeps them all; from one publisher of depth 1 a
+    late joiner would get only the last."""
+    if profile.durability != DurabilityPolicy.TRANSIENT_LOCAL or profile.depth >= recorded:
+        return profile
+    played = copy.copy(profile)  # every other policy as offered
+    played.depth = min(recorded, qos.TF_STATIC_QOS.depth)
+    return played
 
 
 PARAMS = (
@@ -84,6 +99,8 @@ class BagPlayerNode(Node):
             for topic, msgtype in types.items():
                 profile, self.offer_sources[topic] = offer_for_topic(recorded.get(topic, []),
                                                                      TOPIC_QOS.get(topic, qos.MESH_QOS))
+                if topic == qos.TF_STATIC:
+                    profile = keep_every_static_transform(profile, sum(m.topic == topic for m in self.messages))
                 self.publishers_by_topic[topic] = self.create_publisher(_import_type(msgtype), topic, profile)
         except (BagError, ImportError, AttributeError) as exc:
             raise ParameterError(f"parameter 'bag' = {path!r}: {exc}") from exc
@@ -94,9 +111,9 @@ class BagPlayerNode(Node):
         if reader.truncated:  # play what could be read, and say the rest is lost
             self.get_logger().warning(f"bag {path} is {reader.truncation()}")
         self.pacing = Pacing(self.config["pacing"])
-        self.index = 0
+        self.pace = RecordedPacing([m.stamp_ns for m in self.messages])
         self._done = not self.messages
-        self._start_wall: float | None = None
+        self._started = False
         self._waited_since = time.monotonic()
         self.create_timer(0.002, self.on_tick)
         self.get_logger().info(f"playing {len(self.messages)} messages from {path} ({self.pacing.value})")
@@ -117,35 +134,25 @@ class BagPlayerNode(Node):
     def on_tick(self) -> None:
         if self._done:
             return
-        if self._start_wall is None:
+        if not self._started:
             if not self._subscribers_ready():
                 return
-            self._start_wall = time.monotonic()
-        first = self.messages[0].stamp_ns
+            self._started = True
         if self.pacing is Pacing.FAST:
-            due = len(self.messages)
+            batch = self.pace.take_next(_FAST_BATCH)
         else:
-            elapsed_ns = (time.monotonic() - self._start_wall) * 1e9 * self.config["rate"]
-            due = self.index
-            while due < len(self.messages) and self.messages[due].stamp_ns - first <= elapsed_ns:
-                due += 1
-        budget = 20 if self.pacing is Pacing.FAST else len(self.messages)
+            batch = self.pace.take(time.monotonic_ns(), self.config["rate"])
         used = set()
-        while self.index < due and budget > 0:
-            message = self.messages[self.index]
+        for index in batch:
+            message = self.messages[index]
             self.publishers_by_topic[message.topic].publish(message.data)
             used.add(message.topic)
-            self.index += 1
-            budget -= 1
         if self.pacing is Pacing.FAST:  # next batch only once the readers have these
             for topic in used:
                 self.publishers_by_topic[topic].wait_for_all_acked(Duration(seconds=1.0))
-        if self.index >= len(self.messages):
-            if self.config["loop"]:
-                self.index, self._start_wall = 0, None
-            else:
-                self._done = True
-                self.get_logger().info(f"bag done: {self.index} messages published")
+        if self.pace.at_end(self.config["loop"]):
+            self._done = True
+            self.get_logger().info(f"bag done: {self.pace.index} messages published")
 
     def finished(self) -> bool:
         return self._done

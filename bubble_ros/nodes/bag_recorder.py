@@ -24,14 +24,28 @@ from bubble_ros.nodes.runner import run_node
 from bubble_ros.nodes.throttle import ThrottledLog
 
 DEFAULT_TOPICS = [qos.SKELETON, qos.SKELETON_TRUTH, qos.WANDS, qos.FILM_MESH, qos.FILM_TOPOLOGY, qos.DROPLETS,
-                  qos.DIAGNOSTICS, qos.SCENE]
+                  qos.DIAGNOSTICS, qos.SCENE, qos.TF_STATIC]
 # What the graph's publishers offer on each topic (the player offers the same). The recorder asks for what
-# matches the offers it sees (qos.request_for_offers), with the depth given here (unknown topics: 100).
+# matches the offers it sees (qos.request_for_offers), with the depth given by record_depth.
 TOPIC_QOS: dict[str, QoSProfile] = {
     qos.SKELETON: qos.SKELETON_PUB_QOS, qos.SKELETON_TRUTH: qos.SKELETON_PUB_QOS, qos.WANDS: qos.WANDS_QOS,
     qos.FILM_MESH: qos.MESH_QOS, qos.FILM_TOPOLOGY: qos.LATCHED_QOS, qos.DROPLETS: qos.MESH_QOS,
-    qos.DIAGNOSTICS: qos.DIAGNOSTICS_QOS, qos.SCENE: qos.LATCHED_QOS,
+    qos.DIAGNOSTICS: qos.DIAGNOSTICS_QOS, qos.SCENE: qos.LATCHED_QOS, qos.TF_STATIC: qos.TF_STATIC_PUB_QOS,
 }
+# Readers that keep more than one publisher offers: /tf_static has a latched sample per broadcaster, and
+# tf2's listener keeps 100 of them (a depth of 1 would keep only the last broadcaster's).
+_RECORD_DEPTH = {qos.TF_STATIC: qos.TF_STATIC_QOS.depth}
+_UNKNOWN_TOPIC_DEPTH = 100
+
+
+def record_depth(topic: str) -> int:
+    """The queue depth the recorder subscribes a topic with (that of its readers in the graph)."""
+    if topic in _RECORD_DEPTH:
+        return _RECORD_DEPTH[topic]
+    profile = TOPIC_QOS.get(topic)
+    return profile.depth if profile is not None else _UNKNOWN_TOPIC_DEPTH
+
+
 HEALTH_NAME = "bubble_ros/bag_recorder"
 
 PARAMS = (
@@ -103,7 +117,7 @@ class BagRecorderNode(Node):
 
             def record(raw: bytes, topic: str = topic) -> None:
                 self.on_message(topic, raw)
-            request = qos.request_for_offers(offers, TOPIC_QOS.get(topic, qos.SKELETON_QOS).depth)
+            request = qos.request_for_offers(offers, record_depth(topic))
             self._subscribed[topic] = self.create_subscription(msg_class, topic, record, request, raw=True)
 
     def on_message(self, topic: str, raw: bytes) -> None:
@@ -148,7 +162,8 @@ class BagRecorderNode(Node):
         super().destroy_node()
 
 
-def _import_type(ros_type: str):
+def _import_type(ros_type: str) -> type:
+    """The rclpy message class of a type name (e.g. bubble_ros_msgs/msg/FilmMesh); ImportError, AttributeError."""
     package, _, name = ros_type.split("/")
     module = __import__(f"{package}.msg", fromlist=[name])
     return getattr(module, name)

@@ -2,10 +2,12 @@
 
 `RateLimiter` lets a node filter every input but publish at most `max_rate_hz` (newest sample wins);
 `SequenceGaps` counts the messages a keep-last-1 subscription never saw, from the publication sequence
-numbers in rclpy's MessageInfo.
+numbers in rclpy's MessageInfo; `RecordedPacing` says which messages of a recording are due (bag_player and
+the skeleton publisher's bag source).
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
@@ -117,3 +119,42 @@ class SequenceGaps:
         gap = int(sequence_number) - last - 1
         self.skipped += gap
         return gap
+
+
+class RecordedPacing:
+    """Messages of a recording sent at their recorded spacing: a message is due once the clock elapsed since
+    the first `take` (times `speed`) reaches its log time's offset from the first message's."""
+
+    def __init__(self, stamps_ns: Sequence[int]) -> None:
+        self.stamps_ns = list(stamps_ns)
+        self.index = 0  # the next message to send
+        self._start_ns: int | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.stamps_ns)
+
+    def take(self, now_ns: int, speed: float = 1.0) -> range:
+        """The indices due at now_ns (in order), counted as sent; the clock starts at the first call."""
+        if self._start_ns is None:
+            self._start_ns = now_ns
+        elapsed_ns = (now_ns - self._start_ns) * speed
+        start = end = self.index
+        while end < len(self.stamps_ns) and self.stamps_ns[end] - self.stamps_ns[0] <= elapsed_ns:
+            end += 1
+        self.index = end
+        return range(start, end)
+
+    def take_next(self, count: int) -> range:
+        """The next `count` indices regardless of timing (as fast as the readers take them)."""
+        start, self.index = self.index, min(self.index + count, len(self.stamps_ns))
+        return range(start, self.index)
+
+    def at_end(self, loop: bool) -> bool:
+        """True once every message was sent without `loop`; with it, the recording starts over (False)."""
+        if not self.done:
+            return False
+        if loop:
+            self.index, self._start_ns = 0, None
+            return False
+        return True

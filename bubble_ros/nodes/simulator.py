@@ -94,6 +94,9 @@ class SimulatorNode(Node):
         except FilmError as exc:
             raise ParameterError(f"parameter 'scene' = {self.config['scene']!r}: {exc}") from exc
         self.scene_name = scene.name
+        if scene.deprecated_keys:
+            self.get_logger().warning(f"scene {scene.name!r} uses old keys now in its physics section: "
+                                      f"{', '.join(scene.deprecated_keys)} (values taken; move them to physics:)")
         if self.config["warm_up"]:  # before any endpoint: nobody sends wands to a node still loading kernels
             self.get_logger().info(warm_up(scene).describe())
         self.mesh_pub = self.create_publisher(FilmMesh, qos.FILM_MESH, qos.MESH_QOS)

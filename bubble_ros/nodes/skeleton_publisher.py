@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterator
 from enum import Enum
+from typing import TYPE_CHECKING
 
 from bubble_ros_msgs.msg import Skeleton
 from rclpy.node import Node
@@ -15,7 +16,11 @@ from bubble_ros.input.synthetic import RANDOM_GESTURE, Gesture, SyntheticSource,
 from bubble_ros.io import messages as conv
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.params import Param, ParameterError, declare
+from bubble_ros.nodes.rates import RecordedPacing
 from bubble_ros.nodes.runner import run_node
+
+if TYPE_CHECKING:  # visualization_msgs is imported only for source=markers
+    from visualization_msgs.msg import MarkerArray
 
 
 class SourceKind(Enum):
@@ -107,7 +112,7 @@ class SkeletonPublisherNode(Node):
                                rate_hz=self.config["rate_hz"], duration_s=duration,
                                second_visitor=self.config["second_visitor"], start_ns=start_ns)
 
-    def _publish(self, frame, frame_id: str = "") -> None:
+    def _publish(self, frame: SkeletonFrame, frame_id: str = "") -> None:
         """One skeleton, in the frame of its source if it has one (markers), else the frame_id parameter."""
         self.pub.publish(conv.skeleton_to_msg(frame, frame_id or self.config["frame_id"]))
         self.published += 1
@@ -181,32 +186,22 @@ class SkeletonPublisherNode(Node):
             raise ParameterError(f"parameter 'bag_topic' = {self.config['bag_topic']!r}: no messages in {path}{torn}")
         if torn:
             self.get_logger().warning(f"bag {path} is {reader.truncation()}; replaying what was recovered")
-        self._bag_index = 0
-        self._bag_clock_start: int | None = None
+        self._bag_pace = RecordedPacing([stamp for stamp, _ in self._bag])
         self.create_timer(0.002, self._on_bag_tick)
         self.get_logger().info(f"replaying {len(self._bag)} skeletons from {path}")
 
     def _on_bag_tick(self) -> None:
         if self._done or self._waiting_for_subscribers():
             return
-        now = self.get_clock().now().nanoseconds
-        first_stamp = self._bag[0][0]
-        if self._bag_clock_start is None:
-            self._bag_clock_start = now
-        elapsed = (now - self._bag_clock_start) * self.config["speed"]
-        while self._bag_index < len(self._bag) and self._bag[self._bag_index][0] - first_stamp <= elapsed:
-            self.pub.publish(self._bag[self._bag_index][1])
+        for index in self._bag_pace.take(self.get_clock().now().nanoseconds, self.config["speed"]):
+            self.pub.publish(self._bag[index][1])
             self.published += 1
-            self._bag_index += 1
-        if self._bag_index >= len(self._bag):
-            if self.config["loop"]:
-                self._bag_index, self._bag_clock_start = 0, None
-            else:
-                self._done = True
-                self.get_logger().info(f"bag done: {self.published} skeletons published")
+        if self._bag_pace.at_end(self.config["loop"]):
+            self._done = True
+            self.get_logger().info(f"bag done: {self.published} skeletons published")
 
     # --- live cameras -----------------------------------------------------------------------------
-    def _on_markers(self, msg) -> None:
+    def _on_markers(self, msg: MarkerArray) -> None:
         markers = [(m.id, m.pose.position.x, m.pose.position.y, m.pose.position.z, conv.stamp_to_ns(m.header.stamp),
                     m.action, m.header.frame_id) for m in msg.markers]  # DELETE/DELETEALL applied by the bridge
         for body in self._bridge.bodies(markers):

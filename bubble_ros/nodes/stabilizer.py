@@ -120,10 +120,10 @@ class StabilizerNode(Node):
     def on_diagnostics(self) -> None:
         """Counters and the health of the last period (no input: ERROR; no visitor, rejections: WARN)."""
         now_ns = self.get_clock().now().nanoseconds
-        stabilizer, driver = self.hands.stabilizer, self.hands.selector.active_body
+        stabilizer, active = self.hands.stabilizer, self.hands.selector.active_body
         values: dict[str, float | int | str] = {f"rejected_{k}": v for k, v in stabilizer.counters.items()}
         values.update(malformed=self.malformed, published=self.published,
-                      driving_body=driver if driver is not None else -1,
+                      driving_body=active if active is not None else -1,
                       method=stabilizer.config.method.value, skeletons=self.skeletons,
                       coalesced=self.limiter.coalesced, max_rate_hz=float(self.config["max_rate_hz"]),
                       wand_subscribers=self.pub.get_subscription_count())  # matched: who gets the wands

@@ -13,9 +13,12 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
+
+if TYPE_CHECKING:  # rclpy is imported only once the standby joins DDS
+    from rclpy.node import Node
 
 ENV = "BUBBLE_ROS_STANDBY"
 START = b"start"
@@ -82,7 +85,7 @@ def prewarm(node_name: str, argv: Sequence[str]) -> None:
     inspect.getmodule(sys._getframe())  # last: covers the modules the warm-ups imported
 
 
-_placeholder: Any = None  # the hidden node that holds this standby's DDS participant until the real node exists
+_placeholder: Node | None = None  # the hidden node that holds this standby's DDS participant until the real node exists
 
 
 def join_dds() -> None:

@@ -5,7 +5,8 @@ The stabilizer maps every skeleton from its frame into the world with Stabilizer
 (reliable and transient local, so a late joiner gets it), parent the world frame (the wands' frame_id),
 child `camera_frame_id` (the skeleton publisher's frame_id), so RViz, Foxglove and the visualizer place
 the skeletons where the wands are. tf has no scale: a scale other than 1 is
-left out (and said once in the log).
+left out (and said once in the log). The listener composes every broadcaster's static transforms, so a
+camera driver's own tree below camera_frame_id (camera_base→depth_camera_link) places its skeletons too.
 """
 from __future__ import annotations
 
@@ -14,14 +15,17 @@ from collections.abc import Callable
 from enum import Enum
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 from tf2_msgs.msg import TFMessage
 
 from bubble_ros.input.stabilizer import StabilizerConfig
+from bubble_ros.io.frames import CameraFrames
 from bubble_ros.nodes import qos
 from bubble_ros.nodes.params import Param, declare
+from bubble_ros.nodes.throttle import ThrottledLog
 
 CAMERA_FRAME = Param("camera_frame_id", "camera", "Frame of the camera's skeletons (the skeleton publisher's "
                      "frame_id): the child of the world→camera transform on /tf_static.")
@@ -38,7 +42,7 @@ def camera_transform(config: StabilizerConfig) -> tuple[tuple[float, float, floa
     return (x, y, z), tuple(float(v) for v in quaternion)
 
 
-def transform_msg(config: StabilizerConfig, parent: str, child: str, stamp) -> TransformStamped:
+def transform_msg(config: StabilizerConfig, parent: str, child: str, stamp: Time) -> TransformStamped:
     """The world→camera TransformStamped (header.frame_id = parent, child_frame_id = child)."""
     (x, y, z), (qx, qy, qz, qw) = camera_transform(config)
     msg = TransformStamped()
@@ -49,18 +53,6 @@ def transform_msg(config: StabilizerConfig, parent: str, child: str, stamp) -> T
     r = msg.transform.rotation
     r.x, r.y, r.z, r.w = qx, qy, qz, qw
     return msg
-
-
-def pose_of(msg: TransformStamped) -> tuple[np.ndarray, np.ndarray]:
-    """(translation 3, rotation 3x3) of a transform; ValueError unless finite with a nonzero quaternion."""
-    t, q = msg.transform.translation, msg.transform.rotation
-    translation = np.array([t.x, t.y, t.z], dtype=np.float64)
-    quaternion = np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
-    norm = float(np.linalg.norm(quaternion))
-    if not (np.all(np.isfinite(translation)) and np.all(np.isfinite(quaternion))) or norm < 1e-9:
-        raise ValueError(f"transform {msg.header.frame_id}→{msg.child_frame_id} is not finite or has a zero "
-                         f"quaternion: t={translation.tolist()}, q={quaternion.tolist()}")
-    return translation, Rotation.from_quat(quaternion / norm).as_matrix()
 
 
 class CameraTfBroadcaster:
@@ -99,46 +91,59 @@ class CameraTfBroadcaster:
 class PoseSource(Enum):
     """Where the visualizer's camera pose comes from."""
 
-    DEFAULT = "default"      # StabilizerConfig's defaults, until /tf_static has world→camera
-    TF_STATIC = "tf_static"  # the newest world→camera transform on /tf_static
+    DEFAULT = "default"      # StabilizerConfig's defaults, until /tf_static links world to the skeletons' frame
+    TF_STATIC = "tf_static"  # the newest pose of that frame composed from /tf_static
 
 
 class CameraTfListener:
-    """Reads world→camera_frame_id from /tf_static and hands each new pose to `on_pose(translation, rotation)`."""
+    """Reads /tf_static (every broadcaster's transforms, kept as tf2 keeps them) and hands the pose of the
+    skeletons' frame in the world to `on_pose(translation, rotation)`: the chain world_frame_id→…→the frame
+    the skeletons arrive in (`follow`; camera_frame_id until then), each new pose once."""
 
     def __init__(self, node: Node, on_pose: Callable[[np.ndarray, np.ndarray], None]) -> None:
         self.node = node
         self.on_pose = on_pose
         self.params = declare(node, LISTENER_PARAMS)
+        self.frames = CameraFrames(self.params["world_frame_id"], self.params["camera_frame_id"])
         self.source = PoseSource.DEFAULT
         self.counters: Counter[str] = Counter({"tf_applied": 0, "tf_rejected": 0})
-        self._last: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        self._log = ThrottledLog(node.get_logger())  # skeletons' frames and transforms come from outside
         node.create_subscription(TFMessage, qos.TF_STATIC, self.on_tf_static, qos.TF_STATIC_QOS)
-        node.get_logger().info(f"camera pose: the stabilizer's defaults until /tf_static has "
-                               f"{self.params['world_frame_id']}→{self.params['camera_frame_id']}")
+        node.get_logger().info(f"camera pose: the stabilizer's defaults until /tf_static links "
+                               f"{self.frames.world}→{self.frames.target}")
 
     def on_tf_static(self, msg: TFMessage) -> None:
-        """Apply the world→camera transform of a TFMessage (other transforms are not ours)."""
-        for transform in msg.transforms:
-            if (transform.header.frame_id.lstrip("/") != self.params["world_frame_id"]
-                    or transform.child_frame_id.lstrip("/") != self.params["camera_frame_id"]):
-                continue
-            try:
-                translation, rotation = pose_of(transform)
-                key = (tuple(translation.tolist()), tuple(rotation.ravel().tolist()))
-                if key == self._last:
-                    continue  # the same pose again (a repeated static broadcast): nothing to redo
-                self.on_pose(translation, rotation)  # may refuse it with a ValueError too
-            except ValueError as exc:
-                self.counters["tf_rejected"] += 1
-                self.node.get_logger().warning(f"/tf_static camera pose rejected: {exc}")
-                continue
-            self._last = key
-            self.counters["tf_applied"] += 1
-            if self.source is PoseSource.DEFAULT:
-                self.node.get_logger().info(f"camera pose from /tf_static: t={np.round(translation, 4).tolist()}")
-            self.source = PoseSource.TF_STATIC
+        """Keep the message's transforms (unusable ones counted and said); apply the pose if it changed."""
+        for reason in self.frames.add(msg.transforms):
+            self.counters["tf_rejected"] += 1
+            self._log.warning(f"/tf_static transform rejected: {reason}")
+        self._update()
+
+    def follow(self, frame_id: str) -> None:
+        """The skeletons arrive in this frame (a header.frame_id; '' changes nothing): place that one."""
+        if self.frames.follow(frame_id):
+            self._log.info(f"skeletons in frame {self.frames.target!r}: placed by the /tf_static chain from "
+                           f"{self.frames.world!r} once it links them")
+            self._update()
+
+    def _update(self) -> None:
+        pose = self.frames.new_pose()
+        if pose is None:
+            return
+        self.frames.given(pose)  # a refused pose is not retried at every skeleton
+        try:
+            self.on_pose(pose.translation, pose.rotation)
+        except ValueError as exc:
+            self.counters["tf_rejected"] += 1
+            self._log.warning(f"/tf_static camera pose rejected: {exc}")
+            return
+        self.counters["tf_applied"] += 1
+        if self.source is PoseSource.DEFAULT:
+            self.node.get_logger().info(f"camera pose from /tf_static ({self.frames.world}→{self.frames.target}): "
+                                        f"t={np.round(pose.translation, 4).tolist()}")
+        self.source = PoseSource.TF_STATIC
 
     def values(self) -> dict[str, int | str]:
-        """Diagnostics values: where the pose comes from, poses applied and rejected."""
-        return {"camera_pose": self.source.value, **self.counters}
+        """Diagnostics values: where the pose comes from, static frames known, poses applied and rejected (the
+        skeletons' frame name is input text: it goes to the log, not into figures)."""
+        return {"camera_pose": self.source.value, "static_frames": len(self.frames.frames), **self.counters}

@@ -30,6 +30,10 @@ class ThrottledLog:
         held, self.suppressed = self.suppressed, 0
         return f"{text} (+{held} similar in the last {self.period_s:g} s)" if held else text
 
+    def info(self, text: str) -> None:
+        if self._due():
+            self.logger.info(self._text(text))
+
     def warning(self, text: str) -> None:
         if self._due():
             self.logger.warning(self._text(text))

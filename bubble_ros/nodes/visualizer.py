@@ -12,10 +12,10 @@ of the two arrives first (viz/pairing.py); unpaired ones are counted.
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from bubble_ros_msgs.msg import Droplets, FilmMesh, FilmTopology, Skeleton, WandPair
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -30,7 +30,7 @@ from bubble_ros.nodes.tf_static import CameraTfListener
 from bubble_ros.nodes.throttle import ThrottledLog
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.thinfilm import ColourMode
-from bubble_ros.viz.pairing import StampPairing
+from bubble_ros.viz.pairing import Generations, StampPairing
 from bubble_ros.viz.rerun_logger import OutputMode, RerunLogger, RerunOptions, RrdNaming
 from bubble_ros.viz.rrd_files import Rotation
 from bubble_ros.viz.scene import CameraPose, SkeletonSource
@@ -110,9 +110,8 @@ class VisualizerNode(Node):
             raise ParameterError(f"parameter 'output' = {output.value!r}: {exc}") from exc
         # The stabilizer's camera pose from /tf_static; StabilizerConfig's defaults until it arrives.
         self.camera_tf = CameraTfListener(self, self.on_camera_pose)
-        self.topologies: OrderedDict[int, FilmTopology] = OrderedDict()  # by generation, oldest first
+        self.topologies: Generations[FilmTopology] = Generations(_TOPOLOGIES_KEPT)
         self.droplets: StampPairing[Droplets] = StampPairing()  # droplets by header stamp, for their mesh
-        self.wire = None
         self.meshes = 0
         self.rejected = 0
         self._waiting: _Waiting | None = None
@@ -137,6 +136,7 @@ class VisualizerNode(Node):
                                f"{self.logger.rrd_file if self.logger.rrd_file is not None else self.config['url']}")
 
     def on_skeleton(self, msg: Skeleton, source: SkeletonSource = SkeletonSource.TRACKED) -> None:
+        self.camera_tf.follow(msg.header.frame_id)  # the frame /tf_static must place (a driver's own)
         if not self.config["log_skeleton"]:
             return
         try:
@@ -148,7 +148,7 @@ class VisualizerNode(Node):
         """The synthetic source's noiseless body: its own entity, never mixed with the tracked one."""
         self.on_skeleton(msg, SkeletonSource.GROUND_TRUTH)
 
-    def on_camera_pose(self, translation, rotation) -> None:
+    def on_camera_pose(self, translation: np.ndarray, rotation: np.ndarray) -> None:
         """Place world/camera (and so the skeletons) with the pose from /tf_static (RenderError if unusable)."""
         self.logger.set_camera_pose(CameraPose.of(translation, rotation))
 
@@ -163,15 +163,12 @@ class VisualizerNode(Node):
     @property
     def topology(self) -> FilmTopology | None:
         """The newest topology received (None before the first)."""
-        return next(reversed(self.topologies.values()), None)
+        return self.topologies.newest()
 
     def on_topology(self, msg: FilmTopology) -> None:
         """Keep it under its generation (a repeat replaces it); draw the mesh that waited for it."""
         generation = int(msg.topology_generation)
-        self.topologies.pop(generation, None)
-        self.topologies[generation] = msg
-        while len(self.topologies) > _TOPOLOGIES_KEPT:
-            self.topologies.popitem(last=False)
+        self.topologies.put(generation, msg)
         waiting = self._waiting
         if waiting is not None and int(waiting.mesh.topology_generation) == generation:
             self._waiting = None

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections import OrderedDict
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,23 +17,32 @@ import numpy as np
 
 from bubble_ros.input.errors import InputError
 from bubble_ros.io import messages as conv
-from bubble_ros.io.bag_needs import ExitCode, Need, fail, lacking
+from bubble_ros.io.bag_needs import (
+    DIAGNOSTICS,
+    DROPLETS,
+    MESH,
+    SKELETON,
+    TOPOLOGY,
+    WAND_PAIR,
+    ExitCode,
+    Need,
+    fail,
+    lacking,
+)
 from bubble_ros.io.bags import BagReader
 from bubble_ros.io.errors import BagError
+from bubble_ros.io.frames import CameraFrames
 from bubble_ros.io.messages import MeshView
+from bubble_ros.io.shapes import DropletsMsgLike, FilmMeshMsgLike, FilmTopologyMsgLike
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.raster import Camera, orbit_camera, render_snapshot, write_gif, write_png
 from bubble_ros.render.thinfilm import ColourMode
-from bubble_ros.viz.pairing import StampPairing
+from bubble_ros.viz.pairing import Generations, StampPairing
 from bubble_ros.viz.rerun_logger import OutputMode, RerunLogger, RerunOptions
-from bubble_ros.viz.scene import SkeletonSource
+from bubble_ros.viz.scene import CameraPose, SkeletonSource
 
-MESH = "bubble_ros_msgs/msg/FilmMesh"
-TOPOLOGY = "bubble_ros_msgs/msg/FilmTopology"
-DROPLETS = "bubble_ros_msgs/msg/Droplets"
-SKELETON = "bubble_ros_msgs/msg/Skeleton"
-WAND_PAIR = "bubble_ros_msgs/msg/WandPair"
-DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+TF_STATIC = "/tf_static"
 TOPOLOGIES_KEPT = 8   # generations whose triangles are kept for meshes still to come
 SKIPS = ("mesh_without_topology", "mesh_rejected", "droplets_rejected", "droplets_unmatched")
 
@@ -55,9 +63,9 @@ class SnapshotAssembler:
     Meshes without their topology or that fail the checks are counted, not drawn."""
 
     def __init__(self) -> None:
-        self.topologies: OrderedDict[int, Any] = OrderedDict()
-        self.droplets: StampPairing[Any] = StampPairing()
-        self._pending: tuple[Any, Any] | None = None   # (mesh, topology) waiting for its droplets
+        self.topologies: Generations[FilmTopologyMsgLike] = Generations(TOPOLOGIES_KEPT)
+        self.droplets: StampPairing[DropletsMsgLike] = StampPairing()
+        self._pending: tuple[FilmMeshMsgLike, FilmTopologyMsgLike] | None = None  # waiting for its droplets
         self.counters: dict[str, int] = {"mesh_without_topology": 0, "mesh_rejected": 0, "droplets_rejected": 0}
 
     @property
@@ -68,11 +76,7 @@ class SnapshotAssembler:
         """Feed one message; yields the (stamp_ns, snapshot) of the previous mesh when a mesh arrives, and
         LateDroplets for droplets whose mesh was already given out."""
         if msgtype == TOPOLOGY:
-            generation = int(msg.topology_generation)
-            self.topologies.pop(generation, None)
-            self.topologies[generation] = msg
-            while len(self.topologies) > TOPOLOGIES_KEPT:
-                self.topologies.popitem(last=False)
+            self.topologies.put(msg.topology_generation, msg)
         elif msgtype == DROPLETS:
             stamp = conv.stamp_to_ns(msg.header.stamp)
             if self.droplets.offer(stamp, msg):
@@ -144,12 +148,27 @@ def render_bag(bag: str | Path | BagReader, out_dir: str | Path, every: int = 1,
     return written
 
 
-def bag_to_rerun(bag: str | Path | BagReader, logger: RerunLogger) -> dict[str, int]:
-    """Log every bubble_ros topic of a bag through logger; returns the reader's skip counters and the
-    messages rejected by the converters (never drawn)."""
+def bag_to_rerun(bag: str | Path | BagReader, logger: RerunLogger, world: str = "world",
+                 camera_frame: str = "camera") -> dict[str, int]:
+    """Log every bubble_ros topic of a bag through logger, the skeletons placed by the bag's /tf_static (the
+    chain from `world` to their frame_id; the logger's camera pose until it links them); returns the reader's
+    skip counters, the messages rejected by the converters (never drawn) and the camera poses applied."""
     reader = bag if isinstance(bag, BagReader) else BagReader(bag)
     assembler = SnapshotAssembler()
-    rejected = {"skeleton_rejected": 0, "wands_rejected": 0}
+    counts = {"skeleton_rejected": 0, "wands_rejected": 0, "tf_rejected": 0, "tf_applied": 0}
+    camera = CameraFrames(world, camera_frame)
+
+    def place_camera() -> None:
+        """The skeletons' frame where /tf_static puts it, as the visualizer node does (CameraTfListener)."""
+        pose = camera.new_pose()
+        if pose is None:
+            return
+        camera.given(pose)
+        try:
+            logger.set_camera_pose(CameraPose.of(pose.translation, pose.rotation))
+            counts["tf_applied"] += 1
+        except RenderError:
+            counts["tf_rejected"] += 1
 
     def log_film(outputs: Iterator[tuple[int, MeshView] | LateDroplets]) -> None:
         for out in outputs:
@@ -159,16 +178,21 @@ def bag_to_rerun(bag: str | Path | BagReader, logger: RerunLogger) -> dict[str, 
                 logger.log_snapshot(*out)
 
     for topic, msgtype, _, msg in reader.decoded():
-        if msgtype == SKELETON:  # tracked and ground-truth bodies go to their own entities
+        if msgtype == TF_MESSAGE and topic == TF_STATIC:
+            counts["tf_rejected"] += len(camera.add(msg.transforms))
+            place_camera()
+        elif msgtype == SKELETON:  # tracked and ground-truth bodies go to their own entities
+            if camera.follow(msg.header.frame_id):
+                place_camera()
             try:
                 logger.log_skeleton(conv.msg_to_skeleton(msg, require_finite=True), SkeletonSource.of_topic(topic))
             except (InputError, RenderError):
-                rejected["skeleton_rejected"] += 1
+                counts["skeleton_rejected"] += 1
         elif msgtype == WAND_PAIR:
             try:
                 logger.log_wands(conv.stamp_to_ns(msg.header.stamp), *conv.msg_to_wand_views(msg))
             except InputError:
-                rejected["wands_rejected"] += 1
+                counts["wands_rejected"] += 1
         elif msgtype == DIAGNOSTICS:
             logger.log_diagnostics(conv.stamp_to_ns(msg.header.stamp), conv.diagnostics_figures(msg))
         elif msgtype in (MESH, TOPOLOGY, DROPLETS):
@@ -176,7 +200,7 @@ def bag_to_rerun(bag: str | Path | BagReader, logger: RerunLogger) -> dict[str, 
     log_film(assembler.finish())
     counters = dict(reader.counters)
     counters.update(assembler.all_counters())
-    counters.update(rejected)
+    counters.update(counts)
     if reader.truncated:
         counters["truncated_bytes"] = reader.truncated_bytes
         counters["recovered_messages"] = reader.yielded
@@ -262,6 +286,9 @@ def main_rrd(argv: list[str] | None = None) -> int:
     logger.close()
     if "truncated_bytes" in counters:
         print(f"warning: {args.bag} is {_torn(counters)}", file=sys.stderr)
-    print(f"logged {args.bag} -> {output.value} {rrd if saves else ''}"
+    poses = counters.pop("tf_applied")
+    placed = (f"skeletons placed by /tf_static ({poses} poses)" if poses
+              else "camera pose: the default (no /tf_static links the skeletons' frame)")
+    print(f"logged {args.bag} -> {output.value} {rrd if saves else ''}; {placed};"
           f" skipped: {counters}")
     return 0

@@ -1,4 +1,5 @@
-"""Droplets joined with the film mesh of the same header stamp, whichever of the two arrives first.
+"""Droplets joined with the film mesh of the same header stamp, whichever of the two arrives first, and
+topologies kept by generation for the meshes still to come (the visualizer node and bag conversion share both).
 
 The simulator publishes a frame's mesh and droplets on two topics, so a reader may get them in either order;
 pairing by arrival would draw a mesh with the previous frame's droplets. Plain Python (no rclpy).
@@ -58,3 +59,30 @@ class StampPairing(Generic[T]):
         elif stamp_ns not in self._drawn:
             self._drawn.append(stamp_ns)
         return droplets
+
+
+class Generations(Generic[T]):
+    """The newest `keep` topologies by generation: a repeat replaces its generation's entry and becomes the
+    newest; a stale one (another graph, a late duplicate) never evicts the current, only the oldest."""
+
+    def __init__(self, keep: int) -> None:
+        if keep < 1:
+            raise ValueError(f"keep must be >= 1, got {keep}")
+        self.keep = keep
+        self._items: OrderedDict[int, T] = OrderedDict()  # by arrival, oldest first
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def put(self, generation: int, item: T) -> None:
+        self._items.pop(int(generation), None)
+        self._items[int(generation)] = item
+        while len(self._items) > self.keep:
+            self._items.popitem(last=False)
+
+    def get(self, generation: int) -> T | None:
+        return self._items.get(int(generation))
+
+    def newest(self) -> T | None:
+        """The one that arrived last (None before the first)."""
+        return next(reversed(self._items.values()), None)

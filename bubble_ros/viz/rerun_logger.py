@@ -25,12 +25,14 @@ from dataclasses import dataclass, field
 from datetime import timedelta
 from enum import Enum
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 from urllib.parse import urlparse
 
 import numpy as np
 import rerun as rr
 
+from bubble_ros.core.params import check_fields, ranged
+from bubble_ros.io.shapes import FilmLike, SkeletonLike, WandLike
 from bubble_ros.render.errors import RenderError
 from bubble_ros.render.thinfilm import ColourMode, vertex_colours
 from bubble_ros.viz import scene
@@ -91,25 +93,29 @@ class RerunOptions:
     rrd_path: Path | None = None
     url: str = DEFAULT_URL
     application_id: str = "bubble_ros"
-    film_every_n: int = 1  # log every n-th film frame offered ...
-    film_interval_s: float = 0.5  # ... and at most one per this much stamp time
-    trail_points: int = 150  # points kept per hand trajectory
-    trail_interval_s: float = 0.25  # trajectory strips re-logged at most this often
+    film_every_n: int = ranged(1, 1, None, "Log every n-th film frame offered")
+    film_interval_s: float = ranged(0.5, 0.0, None, "... and at most one per this much stamp time, s")
+    trail_points: int = ranged(150, 2, None, "Points kept per hand trajectory")
+    trail_interval_s: float = ranged(0.25, 0.0, None, "Trajectory strips re-logged at most this often, s")
     colour_mode: ColourMode = ColourMode.INTERFERENCE
     value_range: tuple[float, float] | None = None  # false-colour range (None: min..max per frame)
     view_point: tuple[float, float, float] | None = None  # eye for Fresnel colour (None: normal incidence)
     naming: RrdNaming = RrdNaming.EXACT
     rotation: Rotation = field(default_factory=Rotation)  # needs naming=SESSION when it rotates
     write_footer: bool = True  # the .rrd footer's manifest grows in memory with every chunk until close
-    flush_tick_s: float | None = None  # Rerun batcher tick (None: Rerun's 0.2 s); longer = fewer chunks
+    flush_tick_s: float | None = ranged(None, 0.0, 60.0, "Rerun batcher tick, s (None: Rerun's 0.2 s); longer = fewer "
+                                                       "chunks", lo_open=True)
     viewer_memory_limit: str = "25%"  # output=spawn: the viewer drops its oldest data beyond this
     server_memory_limit: str = "256MB"  # output=serve: what the server keeps for late viewers (oldest dropped)
-    body_timeout_s: float = 2.0  # a body unseen this long (stamp time) is cleared from the view
+    body_timeout_s: float = ranged(2.0, 0.0, None, "A body unseen this long (stamp time) is cleared from the view, s",
+                                   lo_open=True)
     camera: CameraPose = field(default_factory=CameraPose.from_stabilizer)  # the stabilizer's camera→world
     blueprint: bool = True  # send viz/blueprint.py's layout with the recording (a created stream only)
     compaction: Compaction = Compaction.OBJECT_STORE  # each finished file, by a child process
-    compact_max_mb: float = 512.0  # larger files are left as written (the optimiser holds a file in memory)
-    compact_timeout_s: float = 5.0  # close() waits this long for compaction, then leaves the file as written
+    compact_max_mb: float = ranged(512.0, 0.0, None, "Larger files are left as written (the optimiser holds a file in "
+                                                     "memory), MB")
+    compact_timeout_s: float = ranged(5.0, 0.0, None, "close() waits this long for compaction, then leaves the file "
+                                                      "as written, s")
 
     @property
     def saves(self) -> bool:
@@ -125,33 +131,12 @@ class RerunOptions:
         """Raise RenderError for settings that cannot work."""
         if self.saves and self.rrd_path is None:
             raise RenderError(f"output {self.output.value} needs rrd_path")
-        if self.film_every_n < 1 or self.film_interval_s < 0 or self.trail_points < 2 or self.trail_interval_s < 0:
-            raise RenderError("film_every_n >= 1, trail_points >= 2 and non-negative intervals are required")
+        check_fields(self, "rerun", RenderError)
         self.rotation.validate()
         rotates = self.rotation.rotate_mb > 0 or self.rotation.rotate_s > 0 or self.rotation.keep_files > 0
         if rotates and self.naming is not RrdNaming.SESSION:
             raise RenderError("rotate_mb/rotate_s/keep_files need naming=session (an exact file cannot rotate)")
-        if self.flush_tick_s is not None and not 0.0 < self.flush_tick_s <= 60.0:
-            raise RenderError(f"flush_tick_s must be in (0, 60], got {self.flush_tick_s}")
-        if self.body_timeout_s <= 0:
-            raise RenderError(f"body_timeout_s must be > 0, got {self.body_timeout_s}")
         self.camera.validate()
-        if not (self.compact_max_mb >= 0 and self.compact_timeout_s >= 0):
-            raise RenderError(f"compact_max_mb and compact_timeout_s must be >= 0, got {self.compact_max_mb}, "
-                              f"{self.compact_timeout_s}")
-
-
-class WandLike(Protocol):
-    """What log_wands reads of a wand (input.stabilizer.WandState and io.messages.WandView have these)."""
-
-    @property
-    def position(self) -> np.ndarray: ...
-    @property
-    def raw_position(self) -> np.ndarray: ...
-    @property
-    def smoothed_position(self) -> np.ndarray: ...
-    @property
-    def tracked(self) -> bool: ...
 
 
 @dataclass
@@ -309,8 +294,8 @@ class RerunLogger:
         else:
             self.counters["logged:other"] += 1
 
-    def log_skeleton(self, frame: Any, source: SkeletonSource = SkeletonSource.TRACKED) -> None:
-        """Joints and bones of one SkeletonFrame-like body, in camera coordinates under world/camera.
+    def log_skeleton(self, frame: SkeletonLike, source: SkeletonSource = SkeletonSource.TRACKED) -> None:
+        """Joints and bones of one body, in camera coordinates under world/camera.
 
         Tracked joints are coloured by tracking state; the ground truth is one colour on its own entity.
         """
@@ -392,8 +377,8 @@ class RerunLogger:
         if wire is not None:
             self._log_wire(stamp_ns, wire)
 
-    def log_film(self, stamp_ns: int, snapshot: Any) -> bool:
-        """Film mesh of a FilmSnapshot-like; returns False when decimation skipped this frame."""
+    def log_film(self, stamp_ns: int, snapshot: FilmLike) -> bool:
+        """Film mesh of one frame; returns False when decimation skipped this frame."""
         self._film_frames += 1
         self._count_rate("film_frames", int(stamp_ns))
         due = (self._film_frames - 1) % self.options.film_every_n == 0 and (
@@ -442,7 +427,7 @@ class RerunLogger:
                 self._series.add(entity)
             self._log(stamp_ns, entity, rr.Scalars(number))
 
-    def log_snapshot(self, stamp_ns: int, snapshot: Any) -> None:
+    def log_snapshot(self, stamp_ns: int, snapshot: FilmLike) -> None:
         """Film, droplets and the film's own figures (solution level, volumes) of one snapshot."""
         self.log_film(stamp_ns, snapshot)
         self.log_droplets(stamp_ns, snapshot.droplet_positions, snapshot.droplet_radii)
@@ -472,7 +457,7 @@ class RerunLogger:
             self.compactor.wait(max(0.0, deadline - time.monotonic()))
         return flushed
 
-    def _film_colours(self, positions: np.ndarray, snapshot: Any) -> np.ndarray:
+    def _film_colours(self, positions: np.ndarray, snapshot: FilmLike) -> np.ndarray:
         mode = self.options.colour_mode
         cos_view = None
         if mode is ColourMode.INTERFERENCE and self.options.view_point is not None and len(snapshot.triangles):

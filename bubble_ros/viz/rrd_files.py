@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+from bubble_ros.core.params import check_fields, ranged
 from bubble_ros.render.errors import RenderError
 
 
@@ -21,14 +22,14 @@ from bubble_ros.render.errors import RenderError
 class Rotation:
     """When to start the next file (0 = never for that criterion) and how many files to keep (0 = all)."""
 
-    rotate_mb: float = 0.0
-    rotate_s: float = 0.0
-    keep_files: int = 0
-    size_check_s: float = 1.0  # the size is looked at at most this often (a stat per log call is waste)
+    rotate_mb: float = ranged(0.0, 0.0, None, "Start the next file at this size, MB (0 = never)")
+    rotate_s: float = ranged(0.0, 0.0, None, "Start the next file after this long, s (0 = never)")
+    keep_files: int = ranged(0, 0, None, "Files kept, the oldest deleted (0 = all)")
+    size_check_s: float = ranged(1.0, 0.0, None, "The size is looked at at most this often, s (a stat per log "
+                                                 "call is waste)")
 
     def validate(self) -> None:
-        if self.rotate_mb < 0 or self.rotate_s < 0 or self.keep_files < 0 or self.size_check_s < 0:
-            raise RenderError(f"rotate_mb, rotate_s and keep_files must be >= 0, got {self}")
+        check_fields(self, "rotation", RenderError)
 
 
 def session_files(base: Path) -> list[Path]:

@@ -23,7 +23,7 @@ from numba import njit
 
 from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.model import Control, FilmState, Model, Relaxation, State
-from bubble_ros.core.params import from_mapping, ranged
+from bubble_ros.core.params import Physics, effect_params, ranged
 
 AIR_DENSITY = 1.2     # kg/m^3
 
@@ -32,10 +32,10 @@ AIR_DENSITY = 1.2     # kg/m^3
 class Params:
     """Linear drag rate (1/s), wind (m/s), pressure-drag coefficient C_d and air density (kg/m³)."""
 
-    rate: float = ranged(5.0, 0.0, 1000.0)
-    wind: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), -50.0, 50.0)
-    drag_coefficient: float = ranged(1.2, 0.0, 10.0)    # ≈ 1.2 flat plate, ≈ 2 cupped film
-    air_density: float = ranged(AIR_DENSITY, 0.0, 10.0)
+    rate: float = ranged(5.0, 0.0, 1000.0, "Linear drag rate toward the air (skin friction, slow fall), 1/s")
+    wind: tuple[float, float, float] = ranged((0.0, 0.0, 0.0), -50.0, 50.0, "Uniform wind, m/s")
+    drag_coefficient: float = ranged(1.2, 0.0, 10.0, "Pressure-drag coefficient C_d (1.2 flat plate, 2 cupped)")
+    air_density: float = ranged(AIR_DENSITY, 0.0, 10.0, "Air density, kg/m^3")
 
 
 @njit(cache=True)
@@ -99,6 +99,6 @@ class AirDrag(EffectBase):
         return self._relaxation
 
 
-def build(params: Mapping[str, Any], model: Model) -> AirDrag:
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> AirDrag:
     """Air drag from its scene parameters (`rate`, `wind`, `drag_coefficient`, `air_density`)."""
-    return AirDrag(from_mapping(Params, params, "effects.air_drag"))
+    return AirDrag(effect_params(Params, "air_drag", params, physics)[0])

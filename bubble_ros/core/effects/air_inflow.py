@@ -10,6 +10,7 @@ fastest wand speed, since the air the wands drag cannot outrun them), added once
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -18,36 +19,32 @@ import numpy as np
 from numba import njit
 
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.effects.film_kernels import check_range, parse_enum, reject_unknown
-from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 
 
 class InflowTarget(Enum):
+    """Which free particles feel the inflow air."""
+
     ALL = "all"              # every free particle, as Eq. 5 is written per particle
     END_PARTICLES = "end_particles"   # only free particles next to the wire (the paper's "end particles")
 
 
 @dataclass(frozen=True)
 class Params:
-    """H_wire (m), Area_wm (m²), a dimensionless gain on the inflow air, and which particles feel it."""
+    """Area_wm (m²), a dimensionless gain on the inflow air, and which particles feel it (H_wire: physics)."""
 
-    h_wire: float = 0.5
-    area_wm: float = 0.5
-    gain: float = 1.0
-    target: InflowTarget = InflowTarget.ALL
+    area_wm: float = ranged(0.5, 1e-3, 20.0, "Area_wm of paper Eq. 6: V_wm = H_wire * Area_wm, m^2")
+    gain: float = ranged(1.0, 0.0, 10.0, "Dimensionless gain on the inflow air")
+    target: InflowTarget = ranged(InflowTarget.ALL, description="Which free particles feel it: all or "
+                                                               "end_particles (next to the wire)")
 
     def __post_init__(self) -> None:
-        check_range("air_inflow.h_wire", self.h_wire, 0.01, 5.0)
-        check_range("air_inflow.area_wm", self.area_wm, 1e-3, 20.0)
-        check_range("air_inflow.gain", self.gain, 0.0, 10.0)
-        if not isinstance(self.target, InflowTarget):
-            raise FilmError("air_inflow.target must be an InflowTarget member")
+        check_fields(self, "air_inflow")
 
-    @property
-    def v_wm(self) -> float:
-        """Eq. 6: the air volume the wands move, m³."""
-        return self.h_wire * self.area_wm
+    def v_wm(self, h_wire: float) -> float:
+        """Eq. 6: the air volume the wands move, m³, for a wire of height H_wire (physics.h_wire)."""
+        return h_wire * self.area_wm
 
 
 def wand_gate(control: Control) -> tuple[np.ndarray, np.ndarray, float]:
@@ -94,8 +91,9 @@ class AirInflowEffect(EffectBase):
     name = "air_inflow"
     per_substep = False
 
-    def __init__(self, params: Params, model: Model) -> None:
+    def __init__(self, params: Params, model: Model, physics: Physics | None = None) -> None:
         self.params = params
+        self.h_wire = (physics or Physics()).h_wire
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -115,7 +113,8 @@ class AirInflowEffect(EffectBase):
             return
         cap = max(float(np.linalg.norm(vl)), float(np.linalg.norm(vr)))
         inflow_air(state.x, self._all, np.asarray(control.left, dtype=np.float64),
-                   np.asarray(control.right, dtype=np.float64), vl, vr, -p.gain * p.v_wm * gate, cap, self.air)
+                   np.asarray(control.right, dtype=np.float64), vl, vr, -p.gain * p.v_wm(self.h_wire) * gate, cap,
+                   self.air)
         mask = self._target & attached[model.film_of_vertex] & state.alive
         state.air_velocity[mask] += self.air[mask]
 
@@ -129,15 +128,7 @@ class AirInflowEffect(EffectBase):
         return 0.0
 
 
-def parse_common(effect: str, params: dict, fields: set[str]) -> dict[str, Any]:
-    """Reject unknown keys and convert enum names for the air effects."""
-    reject_unknown(effect, params, fields)
-    prm: dict[str, Any] = dict(params)
-    if "target" in prm:
-        prm["target"] = parse_enum(f"{effect}.target", prm["target"], InflowTarget)
-    return prm
-
-
-def build(params: dict, model: Model) -> AirInflowEffect:
-    """Build the air inflow effect from scene parameters (see Params)."""
-    return AirInflowEffect(Params(**parse_common("air_inflow", params, set(Params.__dataclass_fields__))), model)
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> AirInflowEffect:
+    """Build the air inflow effect from scene parameters (see Params) and the shared physics (H_wire)."""
+    prm, physics = effect_params(Params, "air_inflow", params, physics)
+    return AirInflowEffect(prm, model, physics)

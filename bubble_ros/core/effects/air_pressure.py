@@ -12,48 +12,40 @@ Acts on films in FilmState.BUBBLE. V0 is state.film_volume0; if it is 0 the curr
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.effects.film_kernels import (
-    check_range,
-    film_signed_volumes,
-    parse_enum,
-    reject_unknown,
-    vertex_area_vectors,
-)
-from bubble_ros.core.errors import FilmError
+from bubble_ros.core.geometry import live_film_volumes, vertex_area_vectors
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 
 PAPER_P0 = 1010.0       # Pa, the paper's "atmospheric pressure coefficient"
 
 
 class PressureForm(Enum):
+    """Which pressure model acts on closed bubbles."""
+
     PAPER = "paper"
     PHYSICAL = "physical"
 
 
 @dataclass(frozen=True)
 class Params:
-    """Form, gain of the paper form, atmospheric pressure (Pa) and surface tension γ (N/m) of the physical form."""
+    """Form, gain of the paper form, atmospheric pressure (Pa) of the physical form (γ: physics.gamma)."""
 
-    form: PressureForm = PressureForm.PAPER
-    gain: float = 1.0
-    p0: float = PAPER_P0
-    atmospheric_pressure: float = 101325.0
-    gamma: float = 0.03
+    form: PressureForm = ranged(PressureForm.PAPER, description="paper (Eq. 10-11 air) or physical (Boyle force)")
+    gain: float = ranged(1.0, 0.0, 10.0, "Paper form: gain on the compressed bubble's air")
+    p0: float = ranged(PAPER_P0, 1.0, 2e5, "Paper form: the atmospheric pressure coefficient P0, Pa")
+    atmospheric_pressure: float = ranged(101325.0, 10.0, 2e5, "Physical form: outside pressure P_atm, Pa")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.form, PressureForm):
-            raise FilmError("air_pressure.form must be a PressureForm member")
-        check_range("air_pressure.gain", self.gain, 0.0, 10.0)
-        check_range("air_pressure.p0", self.p0, 1.0, 2e5)
-        check_range("air_pressure.atmospheric_pressure", self.atmospheric_pressure, 10.0, 2e5)
-        check_range("air_pressure.gamma", self.gamma, 0.0, 0.08)
+        check_fields(self, "air_pressure")
 
 
 @njit(cache=True)
@@ -100,8 +92,9 @@ class AirPressureEffect(EffectBase):
 
     name = "air_pressure"
 
-    def __init__(self, params: Params, model: Model) -> None:
+    def __init__(self, params: Params, model: Model, physics: Physics | None = None) -> None:
         self.params = params
+        self.gamma = (physics or Physics()).gamma
         # the physical Boyle force acts every substep; the paper form only sets the air once per frame
         self.per_substep = params.form is PressureForm.PHYSICAL
         self.rebuild(model)
@@ -115,7 +108,7 @@ class AirPressureEffect(EffectBase):
 
     def _bubbles_and_volumes(self, model: Model, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         bubble = state.film_state == np.uint8(FilmState.BUBBLE)
-        signed = film_signed_volumes(state.x, model.triangles, model.film_of_vertex, state.alive, model.n_films)
+        signed = live_film_volumes(state.x, model.triangles, model.film_of_vertex, state.alive, model.n_films)
         volume = np.abs(signed)
         sign = np.where(signed < 0.0, -1.0, 1.0)            # flips inward-wound meshes to outward
         unset = bubble & (state.film_volume0 <= 0.0) & (volume > 0.0)
@@ -127,7 +120,7 @@ class AirPressureEffect(EffectBase):
         """Physical form: inside pressure P = (P_atm + 4γ/R0)·V0/V (Pa)."""
         p = self.params
         r0 = np.cbrt(3.0 * volume0 / (4.0 * np.pi))
-        p_in0 = p.atmospheric_pressure + 4.0 * p.gamma / np.maximum(r0, 1e-12)
+        p_in0 = p.atmospheric_pressure + 4.0 * self.gamma / np.maximum(r0, 1e-12)
         return p_in0 * volume0 / np.maximum(volume, 1e-300)
 
 
@@ -183,10 +176,7 @@ class AirPressureEffect(EffectBase):
         return 0.0
 
 
-def build(params: dict, model: Model) -> AirPressureEffect:
-    """Build the air pressure effect from scene parameters (see Params)."""
-    reject_unknown("air_pressure", params, set(Params.__dataclass_fields__))
-    prm = dict(params)
-    if "form" in prm:
-        prm["form"] = parse_enum("air_pressure.form", prm["form"], PressureForm)
-    return AirPressureEffect(Params(**prm), model)
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> AirPressureEffect:
+    """Build the air pressure effect from scene parameters (see Params) and the shared physics (γ)."""
+    prm, physics = effect_params(Params, "air_pressure", params, physics)
+    return AirPressureEffect(prm, model, physics)

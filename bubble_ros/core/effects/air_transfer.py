@@ -12,33 +12,31 @@ it keeps circulating and air_pressure (Eq. 10) uses it.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
 
-from bubble_ros.core.effects.air_inflow import inflow_air, parse_common, wand_gate
+from bubble_ros.core.effects.air_inflow import inflow_air, wand_gate
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.effects.film_kernels import check_range
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 
 
 @dataclass(frozen=True)
 class Params:
-    """λ_air, hop decay time (s), Eq. 5 seed parameters and a dimensionless gain on the transferred air."""
+    """λ_air, hop decay time (s), Eq. 5 seed Area_wm and a dimensionless gain on the transferred air (H_wire:
+    physics)."""
 
-    lambda_air: float = 0.6
-    decay_time: float = 0.5
-    h_wire: float = 0.5
-    area_wm: float = 0.5
-    gain: float = 1.0
+    lambda_air: float = ranged(0.6, 0.0, 0.99, "λ_air: a neighbour's air passes on when a_dir exceeds it (Eq. 7)")
+    decay_time: float = ranged(0.5, 1e-3, 1e3, "Time constant of the air's decay over the hops, s")
+    area_wm: float = ranged(0.5, 1e-3, 20.0, "Area_wm of the Eq. 5 seed at the end particles, m^2")
+    gain: float = ranged(1.0, 0.0, 10.0, "Dimensionless gain on the transferred air")
 
     def __post_init__(self) -> None:
-        check_range("air_transfer.lambda_air", self.lambda_air, 0.0, 0.99)
-        check_range("air_transfer.decay_time", self.decay_time, 1e-3, 1e3)
-        check_range("air_transfer.h_wire", self.h_wire, 0.01, 5.0)
-        check_range("air_transfer.area_wm", self.area_wm, 1e-3, 20.0)
-        check_range("air_transfer.gain", self.gain, 0.0, 10.0)
+        check_fields(self, "air_transfer")
 
     def decay(self, dt: float) -> float:
         """Fraction of the air kept over one hop of dt seconds."""
@@ -92,8 +90,9 @@ class AirTransferEffect(EffectBase):
     name = "air_transfer"
     per_substep = False
 
-    def __init__(self, params: Params, model: Model) -> None:
+    def __init__(self, params: Params, model: Model, physics: Physics | None = None) -> None:
         self.params = params
+        self.h_wire = (physics or Physics()).h_wire
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -110,7 +109,7 @@ class AirTransferEffect(EffectBase):
         if self._ends.shape[0] and gate > 0.0 and (vl.any() or vr.any()):
             cap = max(float(np.linalg.norm(vl)), float(np.linalg.norm(vr)))
             inflow_air(state.x, self._ends, np.asarray(control.left, dtype=np.float64),
-                       np.asarray(control.right, dtype=np.float64), vl, vr, -p.h_wire * p.area_wm * gate, cap,
+                       np.asarray(control.right, dtype=np.float64), vl, vr, -self.h_wire * p.area_wm * gate, cap,
                        self._seed)
             state.air[self._ends] = self._seed
         transfer_air(state.x, state.air, model.ring_ptr, model.ring_nbr, state.alive, p.lambda_air, p.decay(dt),
@@ -137,6 +136,7 @@ class AirTransferEffect(EffectBase):
         return 0.0
 
 
-def build(params: dict, model: Model) -> AirTransferEffect:
-    """Build the air transfer effect from scene parameters (see Params)."""
-    return AirTransferEffect(Params(**parse_common("air_transfer", params, set(Params.__dataclass_fields__))), model)
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> AirTransferEffect:
+    """Build the air transfer effect from scene parameters (see Params) and the shared physics (H_wire)."""
+    prm, physics = effect_params(Params, "air_transfer", params, physics)
+    return AirTransferEffect(prm, model, physics)

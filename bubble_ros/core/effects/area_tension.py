@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
@@ -28,10 +28,10 @@ import numpy as np
 from numba import njit, prange
 
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.errors import FilmError
-from bubble_ros.core.geometry import _corner
+from bubble_ros.core.geometry import _corner, add_area_gradient
 from bubble_ros.core.integrate import SpringJacobian
 from bubble_ros.core.model import Control, Model, State
+from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 
 MIN_SINE = 1.0e-6   # floor of sin(angle) in the cotangent bound, so a degenerate triangle stays finite
 SLIVER_SINE = 0.05   # frozen weights: floor of twice-area / longest edge² (~ sine of a 2.9° corner)
@@ -46,77 +46,26 @@ class AreaForm(Enum):
 
 @dataclass(frozen=True)
 class Params:
-    """Area-tension parameters."""
+    """Area-tension parameters (γ: physics.gamma)."""
 
-    gamma: float = 0.03                          # [0.02, 0.08] N/m per surface; film tension 2 gamma
-    form: AreaForm = AreaForm.FROZEN_COTANGENT
-    refresh_s: float = 0.1                       # [1e-6, 1] s between cotangent-weight refreshes
-    sliver_sine: float = SLIVER_SINE             # [1e-6, 0.5] frozen weights: slivers below this sine are softened
+    form: AreaForm = ranged(AreaForm.FROZEN_COTANGENT, description="exact (-2γ∇A every substep) or "
+                                                                   "frozen_cotangent (weights per refresh_s)")
+    refresh_s: float = ranged(0.1, 1e-6, 1.0, "Time between cotangent-weight refreshes, s")
+    sliver_sine: float = ranged(SLIVER_SINE, 1e-6, 0.5, "Frozen weights: slivers below this sine are softened")
 
     def __post_init__(self) -> None:
-        for name, low, high in (("gamma", 0.02, 0.08), ("refresh_s", 1e-6, 1.0), ("sliver_sine", 1e-6, 0.5)):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not np.isfinite(value) or not low <= value <= high:
-                raise FilmError(f"area_tension.{name} = {value!r} outside [{low:g}, {high:g}]")
-        if not isinstance(self.form, AreaForm):
-            raise FilmError(f"area_tension.form = {self.form!r}; allowed: {[f.value for f in AreaForm]}")
+        check_fields(self, "area_tension")
 
 
 def parse_params(params: Mapping[str, Any]) -> Params:
-    """Params from a scene mapping; unknown keys or non-numbers raise FilmError."""
-    known = {f.name for f in fields(Params)}
-    unknown = set(params) - known
-    if unknown:
-        raise FilmError(f"area_tension: unknown parameter(s) {sorted(unknown)}; known: {sorted(known)}")
-    values: dict[str, Any] = {}
-    for key, value in params.items():
-        if key == "form":
-            try:
-                values[key] = value if isinstance(value, AreaForm) else AreaForm(value)
-            except ValueError:
-                raise FilmError(f"area_tension.form = {value!r}; allowed: {[f.value for f in AreaForm]}") from None
-            continue
-        try:
-            values[key] = float(value)
-        except (TypeError, ValueError):
-            raise FilmError(f"area_tension.{key} = {value!r} is not a number") from None
-    return Params(**values)
+    """Params from a scene mapping (FilmError naming a bad key); an old `gamma` is checked as physics.gamma."""
+    return effect_params(Params, "area_tension", params)[0]
 
 
-@njit(cache=True, parallel=True)
-def area_tension_forces(x, triangles, vt_ptr, vt_tri, gamma, f):  # pragma: no cover - numba
-    """f_i += -2 gamma grad_i(Area) = -gamma Σ_t n_t x (x_c - x_b), gathered per vertex."""
-    n = x.shape[0]
-    for i in prange(n):
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        for q in range(vt_ptr[i], vt_ptr[i + 1]):
-            b, c = _corner(triangles, vt_tri[q], i)
-            e1x = x[b, 0] - x[i, 0]
-            e1y = x[b, 1] - x[i, 1]
-            e1z = x[b, 2] - x[i, 2]
-            e2x = x[c, 0] - x[i, 0]
-            e2y = x[c, 1] - x[i, 1]
-            e2z = x[c, 2] - x[i, 2]
-            nx = e1y * e2z - e1z * e2y
-            ny = e1z * e2x - e1x * e2z
-            nz = e1x * e2y - e1y * e2x
-            norm = np.sqrt(nx * nx + ny * ny + nz * nz)
-            if norm <= 0.0:
-                continue
-            nx /= norm
-            ny /= norm
-            nz /= norm
-            ex = x[c, 0] - x[b, 0]
-            ey = x[c, 1] - x[b, 1]
-            ez = x[c, 2] - x[b, 2]
-            fx -= gamma * (ny * ez - nz * ey)
-            fy -= gamma * (nz * ex - nx * ez)
-            fz -= gamma * (nx * ey - ny * ex)
-        f[i, 0] += fx
-        f[i, 1] += fy
-        f[i, 2] += fz
+def area_tension_forces(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray, gamma: float,
+                        f: np.ndarray) -> None:
+    """f_i += -2 gamma grad_i(Area) = -gamma Σ_t n_t x (x_c - x_b), gathered per vertex (geometry's kernel)."""
+    add_area_gradient(x, triangles, vt_ptr, vt_tri, -gamma, f)
 
 
 @njit(cache=True, inline="always")
@@ -234,8 +183,9 @@ class AreaTension(EffectBase):
 
     name = "area_tension"
 
-    def __init__(self, params: Params, model: Model) -> None:
+    def __init__(self, params: Params, model: Model, physics: Physics | None = None) -> None:
         self.params = params
+        self.gamma = (physics or Physics()).gamma
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -250,7 +200,7 @@ class AreaTension(EffectBase):
         due = state.time >= self.next_refresh - 1e-9 * self.params.refresh_s
         if self.next_refresh == -math.inf or (refresh and due):
             self.ring_k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
-                                                   model.ring_ptr, model.ring_nbr, self.params.gamma,
+                                                   model.ring_ptr, model.ring_nbr, self.gamma,
                                                    self.params.sliver_sine)
             self.next_refresh = state.time + self.params.refresh_s
         return self.ring_k
@@ -258,7 +208,7 @@ class AreaTension(EffectBase):
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
         """Add -2γ∇Area (exact, or frozen cotangent springs) into `forces`."""
         if self.params.form is AreaForm.EXACT:
-            area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.params.gamma, forces)
+            area_tension_forces(state.x, model.triangles, model.vt_ptr, model.vt_tri, self.gamma, forces)
         else:
             zero_rest_spring_forces(state.x, model.ring_ptr, model.ring_nbr, self.weights(model, state, False),
                                     forces)
@@ -267,7 +217,7 @@ class AreaTension(EffectBase):
         """Gershgorin bound of ω²: of the frozen springs, or of the cotangent + in-plane area Hessian."""
         if self.params.form is AreaForm.EXACT:
             return float(area_omega_sq(state.x, model.triangles, model.vt_ptr, model.vt_tri,
-                                       self.params.gamma, model.inv_mass))
+                                       self.gamma, model.inv_mass))
         return float(zero_rest_omega_sq(model.ring_ptr, self.weights(model, state), model.inv_mass))
 
     def damping_rate(self, model: Model, state: State) -> float:
@@ -280,14 +230,15 @@ class AreaTension(EffectBase):
         Newton matrix that overestimates the stiffness only damps more. Exact for Delaunay one-rings."""
         if self.params.form is AreaForm.EXACT:
             k = cotangent_ring_stiffness(state.x, model.triangles, model.vt_ptr, model.vt_tri,
-                                         model.ring_ptr, model.ring_nbr, self.params.gamma,
+                                         model.ring_ptr, model.ring_nbr, self.gamma,
                                          self.params.sliver_sine)
         else:
             k = self.weights(model, state)
         return SpringJacobian(self.zero_rest, np.maximum(k, 0.0), 0.0)
 
 
-def build(params: Mapping[str, Any], model: Model) -> AreaTension:
-    """Build the effect from scene parameters."""
-    return AreaTension(parse_params(params), model)
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> AreaTension:
+    """Build the effect from scene parameters and the shared physics (γ)."""
+    prm, physics = effect_params(Params, "area_tension", params, physics)
+    return AreaTension(prm, model, physics)
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from bubble_ros.core.integrate import SpringJacobian
 from bubble_ros.core.model import Control, Model, Relaxation, State
+from bubble_ros.core.params import Physics
 
 # Effect name (as written in scene YAML) -> module under bubble_ros.core.effects.
 EFFECT_MODULES: dict[str, str] = {
@@ -44,10 +45,11 @@ class Effect(Protocol):
         """Re-derive any per-topology workspace after the topology generation changed."""
 
     def remap(self, old_to_new: np.ndarray) -> None:
-        """Carry per-particle data through the coming compaction (old index -> new, -1 dropped)."""
+        """Carry per-particle caches (a solver's warm start) through the coming compaction (old index -> new,
+        -1 dropped). Evolving data is State's, re-indexed by State.remapped, never by an effect."""
 
     def link(self, effects: Mapping[str, Effect]) -> None:
-        """Connect to the other effects of the scene once they are all built (e.g. bursting ← collisions)."""
+        """Connect to the other effects once all are built (none of the shipped ones does: data goes via State)."""
 
     def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """Once per frame before the substeps; add frame-constant forces (N,3, newtons) into `forces`."""
@@ -61,7 +63,7 @@ class Effect(Protocol):
     def relaxation(self) -> Relaxation | None:
         """The exact velocity relaxation this frame asks the integrator for (air drag), or None."""
 
-    def idle(self, dt: float) -> None:
+    def idle(self, state: State, dt: float) -> None:
         """Advance what lives on without film particles (droplets) over dt; called instead of `frame`."""
 
     def finish_films(self, model: Model, state: State, films: np.ndarray) -> None:
@@ -84,7 +86,7 @@ class EffectBase:
         """Nothing depends on topology."""
 
     def remap(self, old_to_new: np.ndarray) -> None:
-        """No per-particle data of its own."""
+        """No per-particle cache of its own."""
 
     def link(self, effects: Mapping[str, Effect]) -> None:
         """Needs no other effect."""
@@ -101,7 +103,7 @@ class EffectBase:
     def relaxation(self) -> Relaxation | None:
         return None
 
-    def idle(self, dt: float) -> None:
+    def idle(self, state: State, dt: float) -> None:
         """Nothing outlives the film."""
 
     def finish_films(self, model: Model, state: State, films: np.ndarray) -> None:
@@ -114,11 +116,16 @@ class EffectBase:
         return 0.0
 
 
-def build_effect(name: str, params: Mapping[str, Any], model: Model) -> Effect:
-    """Import the named effect module and build it with its parameters (module.build(params, model))."""
+def effect_module(name: str) -> Any:
+    """The module of the named effect (imported on first use; FilmError for an unknown name)."""
     from bubble_ros.core.errors import FilmError
 
     if name not in EFFECT_MODULES:
         raise FilmError(f"unknown effect {name!r}; known: {', '.join(sorted(EFFECT_MODULES))}")
-    module = importlib.import_module(f"bubble_ros.core.effects.{EFFECT_MODULES[name]}")
-    return module.build(dict(params), model)
+    return importlib.import_module(f"bubble_ros.core.effects.{EFFECT_MODULES[name]}")
+
+
+def build_effect(name: str, params: Any, model: Model, physics: Physics | None = None) -> Effect:
+    """Build the named effect from its typed Params (as Scene.effects holds them) or a mapping of them, with the
+    scene's shared physics (module.build(params, model, physics); None: the Physics defaults)."""
+    return effect_module(name).build(dict(params) if isinstance(params, Mapping) else params, model, physics)

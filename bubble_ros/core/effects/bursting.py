@@ -7,9 +7,10 @@ The paper advances the crack one ring per step; here each particle gets the arri
 reached by a plane front crossing the opposite edge of one of its triangles, or along an edge) by repeated
 per-vertex gathers until nothing before the end of the substep changes. An ignited particle dies
 (`state.alive` False) at its ignition time; triangles whose last vertex died become droplets (paper sec. 6.1).
-Live particles next to the crack keep their scheduled arrival times, so a compaction between substeps
-loses no front. Topology is never compacted here. A film that starts to burst gets a deadline
-(`state.film_burst_deadline`, see burst_bound_s); the simulator calls `finish_films` on one still bursting past it.
+The front is state (`state.burst_ignite`, and the scheduled arrival times of live particles next to the
+crack, `state.burst_scheduled`), so a compaction between frames loses none of it and a checkpoint holds it.
+Topology is never compacted here. A film that starts to burst gets a deadline (`state.film_burst_deadline`,
+see burst_bound_s); the simulator calls `finish_films` on one still bursting past it.
 """
 from __future__ import annotations
 
@@ -21,11 +22,11 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from bubble_ros.core.droplets import DropletParams, DropletPool, droplets_from_triangles
+from bubble_ros.core import droplets
+from bubble_ros.core.droplets import DropletParams, droplets_from_triangles
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.effects.film_kernels import check_range, reject_unknown
-from bubble_ros.core.errors import FilmError
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 
 LIQUID_DENSITY = 1000.0          # kg/m^3
 PAPER_THICKNESS_UNIT = 1e-9      # m per paper thickness unit (λ_thi = 20–50 → 20–50 nm)
@@ -36,26 +37,20 @@ MIN_BURST_S = 0.1                # s: a film's burst deadline is never sooner th
 
 @dataclass(frozen=True)
 class Params:
-    """λ_thi in paper units (nm), surface tension γ (N/m), whether wire particles burst, droplet pool settings,
-    and the burst deadline: `timeout_factor` × the time a Taylor–Culick front at the film's median thickness
-    needs to cross the film's extent, at most `max_burst_s` (a film still bursting then is finished at once)."""
+    """λ_thi in paper units (nm), whether wire particles burst, droplet pool settings, and the burst deadline:
+    `timeout_factor` × the time a Taylor–Culick front at the film's median thickness needs to cross the film's
+    extent, at most `max_burst_s` (a film still bursting then is finished at once). γ and the floor: physics."""
 
-    lambda_thi: float = 30.0
-    gamma: float = 0.03
-    burst_boundary: bool = True
-    spawn_droplets: bool = True
-    droplet_lifetime: float = 3.0
-    ground_z: float = 0.0
-    timeout_factor: float = 10.0
-    max_burst_s: float = 2.0
+    lambda_thi: float = ranged(30.0, 1.0, 1000.0, "λ_thi: a particle thinner than this many nm ignites "
+                                                  "(Table 2: [20, 50])")
+    burst_boundary: bool = ranged(True, description="Whether wire (boundary) particles burst too")
+    spawn_droplets: bool = ranged(True, description="Whether burnt triangles become droplets")
+    droplet_lifetime: float = ranged(3.0, 0.01, 60.0, "A droplet lives at most this long, s")
+    timeout_factor: float = ranged(10.0, 1.0, 1000.0, "Burst deadline = this x the front's crossing time")
+    max_burst_s: float = ranged(2.0, MIN_BURST_S, 600.0, "Longest burst deadline, s")
 
     def __post_init__(self) -> None:
-        check_range("bursting.lambda_thi", self.lambda_thi, 1.0, 1000.0)
-        check_range("bursting.gamma", self.gamma, 0.01, 0.08)
-        check_range("bursting.timeout_factor", self.timeout_factor, 1.0, 1000.0)
-        check_range("bursting.max_burst_s", self.max_burst_s, MIN_BURST_S, 600.0)
-        check_range("bursting.droplet_lifetime", self.droplet_lifetime, 0.01, 60.0)
-        check_range("bursting.ground_z", self.ground_z, -100.0, 100.0)
+        check_fields(self, "bursting")
 
     @property
     def threshold_m(self) -> float:
@@ -67,7 +62,7 @@ def rim_speed(gamma: float, thickness: float) -> float:
     return math.sqrt(2.0 * gamma / (LIQUID_DENSITY * thickness))
 
 
-def burst_bound_s(params: Params, x: np.ndarray, thickness: np.ndarray) -> float:
+def burst_bound_s(params: Params, gamma: float, x: np.ndarray, thickness: np.ndarray) -> float:
     """Longest a burst of the film with these live positions and thicknesses may take (s): timeout_factor × its
     extent (bounding-box diagonal) / the rim speed at its median thickness, within [MIN_BURST_S, max_burst_s]."""
     if x.shape[0] == 0:
@@ -75,7 +70,7 @@ def burst_bound_s(params: Params, x: np.ndarray, thickness: np.ndarray) -> float
     extent = float(np.linalg.norm(x.max(axis=0) - x.min(axis=0)))
     e = thickness[thickness > 0.0]
     e_ref = max(float(np.median(e)) if e.shape[0] else 0.0, params.threshold_m)
-    crossing = extent / rim_speed(params.gamma, e_ref)
+    crossing = extent / rim_speed(gamma, e_ref)
     return min(max(params.timeout_factor * crossing, MIN_BURST_S), params.max_burst_s)
 
 
@@ -227,37 +222,21 @@ class BurstingEffect(EffectBase):
     """Marks bursting particles dead along a timed crack front and spawns droplets; adds no force."""
 
     name = "bursting"
-    ignite_time: np.ndarray       # (N,) s, when each particle burns (inf: not ignited)
-    scheduled: np.ndarray         # (N,) s, front arrival times at live particles beside a crack
+    per_substep = False
 
-    def __init__(self, params: Params, model: Model) -> None:
+    def __init__(self, params: Params, model: Model, physics: Physics | None = None) -> None:
         self.params = params
-        self.droplets = DropletPool(DropletParams(ground_z=params.ground_z, max_lifetime=params.droplet_lifetime))
-        self.collision_source: Any = None       # object with a bool `burst_requests` (N,), see link()
-        self._pending_remap: np.ndarray | None = None
-        self._reseed_rims = False
+        physics = physics or Physics()
+        self.gamma = physics.gamma
+        self.droplet_params = DropletParams(ground_z=physics.floor_z, g=physics.g,
+                                            max_lifetime=params.droplet_lifetime)
         self.pass_cap_hits = 0                  # front relaxations stopped by MAX_PASSES (should stay 0)
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
-        """Resize per-particle ignition times; carry them over if `remap` was called, else re-seed hole rims."""
+        """Per-topology caches (wire, kinematic and open-edge particles) and the gather workspace; the front
+        itself is state (state.burst_ignite/burst_scheduled), carried through compactions by State.remapped."""
         n = model.n_particles
-        ignite = np.full(n, np.inf)
-        scheduled = np.full(n, np.inf)
-        old = getattr(self, "ignite_time", None)
-        remap = self._pending_remap
-        if old is not None and remap is not None and remap.shape[0] == old.shape[0]:
-            moved = (remap >= 0) & (remap < n)
-            np.minimum.at(ignite, remap[moved], old[moved])
-            np.minimum.at(scheduled, remap[moved], self.scheduled[moved])
-        elif old is not None and old.shape[0] <= n:      # a film appended after the old particles
-            ignite[: old.shape[0]] = old
-            scheduled[: old.shape[0]] = self.scheduled
-        elif old is not None:                            # compacted without a map: restart the cracks at hole rims
-            self._reseed_rims = True
-        self._pending_remap = None
-        self.ignite_time = ignite
-        self.scheduled = scheduled                       # front arrival times at live particles beside a crack
         self._scratch = np.empty(n)
         wire = np.zeros(n, dtype=bool)
         wire[model.boundary] = True
@@ -266,68 +245,52 @@ class BurstingEffect(EffectBase):
         # open-edge vertices: a manifold boundary vertex has one triangle fewer than neighbours
         self._open = (np.diff(model.vt_ptr) < np.diff(model.ring_ptr)) & ~wire
 
-    def remap(self, new_index: np.ndarray) -> None:
-        """Old→new particle index of the coming compaction (-1 dropped, as topology.compact returns); before rebuild."""
-        self._pending_remap = np.asarray(new_index, dtype=np.int64)
-
-    def ignite(self, indices: np.ndarray, time: float) -> None:
-        """Start a crack at these particles at `time` (s), e.g. a poke or a collision."""
-        idx = np.asarray(indices, dtype=np.int64)
-        self.ignite_time[idx] = np.minimum(self.ignite_time[idx], time)
-
-    per_substep = False
-
-    def link(self, effects: Mapping[str, Any]) -> None:
-        """Collided particles burst: read the collisions effect's burst requests, if it is in the scene."""
-        self.collision_source = effects.get("collisions")
-
-    def idle(self, dt: float) -> None:
+    def idle(self, state: State, dt: float) -> None:
         """No film left: the droplets fly on."""
-        self.droplets.step(dt)
+        droplets.advance(state, self.droplet_params, dt)
 
     def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """Once per frame: ignite thin or collided particles, advance the front over [time, time + dt] (arrival
         times are exact, so the front speed does not depend on dt), kill the ignited, spawn droplets."""
         p = self.params
-        self.droplets.step(dt)
+        droplets.advance(state, self.droplet_params, dt)
         t0 = state.time
         t_end = t0 + dt
-        if self._reseed_rims:
-            self._reseed_rims = False
-            bursting_films = state.film_state == np.uint8(FilmState.BURSTING)
-            rims = np.flatnonzero(self._open & state.alive & bursting_films[model.film_of_vertex])
-            self.ignite(rims, t0)
-        fresh = state.alive & (self.ignite_time == np.inf)
+        n = model.n_particles
+        if state.burst_ignite.shape[0] != n:     # a State made without a front (by hand after a compaction):
+            bursting_films = state.film_state == np.uint8(FilmState.BURSTING)    # restart cracks at hole rims
+            ignite(state, np.flatnonzero(self._open & state.alive & bursting_films[model.film_of_vertex]), t0)
+        if self._scratch.shape[0] != n:
+            self._scratch = np.empty(n)
+        fresh = state.alive & (state.rows("burst_ignite", n) == np.inf)
         # thickness 0 with water left means "no area" (an isolated vertex), not a drained film
         thin = fresh & (state.thickness < p.threshold_m) & ((state.thickness > 0.0) | (state.water <= 0.0))
-        src = self.collision_source
-        if src is not None and getattr(src, "burst_requests", None) is not None:
-            req = src.burst_requests
-            if req.shape[0] == fresh.shape[0]:
-                thin |= fresh & req
+        if state.burst_request.shape[0] == n:    # the collisions effect's requests (impacts faster than λ_col)
+            thin |= fresh & state.burst_request
         if thin.any():
-            self.ignite(np.flatnonzero(thin), t0)
-        if not (np.isfinite(self.ignite_time).any() or np.isfinite(self.scheduled).any()):
+            ignite(state, np.flatnonzero(thin), t0)
+        scheduled = state.rows("burst_scheduled", n)
+        if not (np.isfinite(state.burst_ignite).any() or np.isfinite(scheduled).any()):
             return
-        two_gamma_over_rho = 2.0 * p.gamma / LIQUID_DENSITY
+        two_gamma_over_rho = 2.0 * self.gamma / LIQUID_DENSITY
         topo = (state.x, model.ring_ptr, model.ring_nbr, model.vt_ptr, model.vt_tri, model.triangles)
         for _ in range(MAX_PASSES):
-            changed = relax_ignition(self.ignite_time, self.scheduled, *topo, state.thickness, state.alive,
+            changed = relax_ignition(state.burst_ignite, state.burst_scheduled, *topo, state.thickness, state.alive,
                                      two_gamma_over_rho, p.threshold_m, t_end, self._scratch)
-            self.ignite_time, self._scratch = self._scratch, self.ignite_time
+            state.burst_ignite, self._scratch = self._scratch, state.burst_ignite
             if changed == 0:
                 break
         else:
             self.pass_cap_hits += 1
         for _ in range(MAX_PASSES):
-            changed = schedule_front(self.ignite_time, self.scheduled, *topo, state.thickness, state.alive,
+            changed = schedule_front(state.burst_ignite, state.burst_scheduled, *topo, state.thickness, state.alive,
                                      two_gamma_over_rho, p.threshold_m, self._scratch)
-            self.scheduled, self._scratch = self._scratch, self.scheduled
+            state.burst_scheduled, self._scratch = self._scratch, state.burst_scheduled
             if changed == 0:
                 break
         else:
             self.pass_cap_hits += 1
-        dying = state.alive & (self.ignite_time <= t_end)
+        dying = state.alive & (state.burst_ignite <= t_end)
         if not p.burst_boundary:
             dying &= ~self._kinematic
         if not dying.any():
@@ -343,7 +306,7 @@ class BurstingEffect(EffectBase):
         mine = np.zeros(model.n_films, dtype=bool)
         mine[np.asarray(films, dtype=np.int64)] = True
         left = state.alive & mine[model.film_of_vertex]
-        self.ignite(np.flatnonzero(left), state.time)
+        ignite(state, np.flatnonzero(left), state.time)
         self._kill(model, state, left)
 
     def _start_deadlines(self, model: Model, state: State, films: np.ndarray, t0: float) -> None:
@@ -351,7 +314,7 @@ class BurstingEffect(EffectBase):
         for k in films[state.film_burst_deadline[films] <= 0.0]:
             a, b = int(model.film_offsets[k]), int(model.film_offsets[k + 1])
             live = state.alive[a:b]
-            bound = burst_bound_s(self.params, state.x[a:b][live], state.thickness[a:b][live])
+            bound = burst_bound_s(self.params, self.gamma, state.x[a:b][live], state.thickness[a:b][live])
             state.film_burst_deadline[k] = t0 + bound
 
     def _kill(self, model: Model, state: State, dying: np.ndarray) -> None:
@@ -361,13 +324,15 @@ class BurstingEffect(EffectBase):
         if self.params.spawn_droplets:
             pos, vel, mass = droplets_from_triangles(state.x, state.v, model.mass, model.triangles, model.vt_ptr,
                                                      dead_before, ~state.alive)
-            self.droplets.spawn(pos, vel, mass)
+            droplets.spawn(state, self.droplet_params, pos, vel, mass)
 
-def build(params: dict, model: Model) -> BurstingEffect:
-    """Build the bursting effect from scene parameters (see Params)."""
-    reject_unknown("bursting", params, set(Params.__dataclass_fields__))
-    try:
-        prm = Params(**params)
-    except TypeError as exc:
-        raise FilmError(f"bursting: bad parameters: {exc}") from None
-    return BurstingEffect(prm, model)
+
+def ignite(state: State, indices: np.ndarray, time: float) -> None:
+    """Start a crack at these particles at `time` (s), e.g. a poke or a collision (State.ignite)."""
+    state.ignite(indices, time)
+
+
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> BurstingEffect:
+    """Build the bursting effect from scene parameters (see Params) and the shared physics (γ, floor, g)."""
+    prm, physics = effect_params(Params, "bursting", params, physics)
+    return BurstingEffect(prm, model, physics)

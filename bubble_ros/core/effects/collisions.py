@@ -16,7 +16,7 @@ then the diameter about its centre) could exceed the skin the list is rebuilt on
 ever missed. The listed pairs closer than the contact distance push (each particle gathers its own). The
 penalty acts along the contact normal only, with normal damping, so colliding particles slip tangentially
 (as the paper's collision forces). An approach speed above λ_col (m/s; the paper's 1.5–2.0) sets
-`burst_requests[i]`, which the bursting effect reads (see bursting.link). Wand tips collide only with bubbles
+`state.burst_request[i]`, which the bursting effect reads each frame. Wand tips collide only with bubbles
 (an attached film hangs from them). Without a `frame` call (standalone use) the first apply builds a static
 list (T = 0: a plain Verlet list).
 """
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,8 +32,8 @@ import numpy as np
 from numba import njit
 
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.effects.film_kernels import check_range, reject_unknown
 from bubble_ros.core.model import Control, FilmState, Model, State
+from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 
 P1, P2, P3 = 73856093, 19349663, 83492791
 SKIN_FRACTION = 2.0      # skin (allowed spread of deviations from the prediction) / contact distance
@@ -45,24 +46,20 @@ CELL_LIMIT = 2.0 ** 30   # grid coordinates are clamped here (absurd positions h
 
 @dataclass(frozen=True)
 class Params:
-    """Contact distance (fraction of the mean rest length), penalty ω (rad/s), damping ratio, λ_col (m/s), obstacles."""
+    """Contact distance (fraction of the mean rest length), penalty ω (rad/s), damping ratio, λ_col (m/s), obstacles
+    (the ground plane at physics.floor_z)."""
 
-    contact_fraction: float = 0.5
-    contact_omega: float = 300.0
-    damping_ratio: float = 0.5
-    lambda_col: float = 1.75
-    self_collision: bool = True
-    wand_radius: float = 0.02
-    ground: bool = True
-    ground_z: float = 0.0
+    contact_fraction: float = ranged(0.5, 0.05, 1.0, "Contact distance as a fraction of the mean rest length")
+    contact_omega: float = ranged(300.0, 1.0, 1e5, "Penalty angular frequency ω, rad/s")
+    damping_ratio: float = ranged(0.5, 0.0, 2.0, "Damping ratio of the contact normal")
+    lambda_col: float = ranged(1.75, 0.01, 50.0, "λ_col: an approach faster than this bursts, m/s "
+                                                 "(Table 2: [1.5, 2])")
+    self_collision: bool = ranged(True, description="Film/bubble self-collision on")
+    wand_radius: float = ranged(0.02, 0.0, 0.5, "Radius of the wand-tip spheres (touch bubbles only), m")
+    ground: bool = ranged(True, description="The ground plane at physics.floor_z pushes back")
 
     def __post_init__(self) -> None:
-        check_range("collisions.contact_fraction", self.contact_fraction, 0.05, 1.0)
-        check_range("collisions.contact_omega", self.contact_omega, 1.0, 1e5)
-        check_range("collisions.damping_ratio", self.damping_ratio, 0.0, 2.0)
-        check_range("collisions.lambda_col", self.lambda_col, 0.01, 50.0)
-        check_range("collisions.wand_radius", self.wand_radius, 0.0, 0.5)
-        check_range("collisions.ground_z", self.ground_z, -100.0, 100.0)
+        check_fields(self, "collisions")
 
 
 @njit(cache=True)
@@ -325,15 +322,11 @@ def _tip_push(x, v, mass, i, c, cv, r, omega_sq, damping, forces, impact):
 @njit(cache=True)
 def substep_scan(x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check, film_of_vertex, film_state,
                  bubble, left, left_v, left_r, right, right_v, right_r, ground_on, ground_z, omega_sq, damping,
-                 lambda_col, forces, impact, burst, touched, box):
-    """One pass per substep: resets impact (only where the last apply set it: touched[1:touched[0]+1]), adds
-    the obstacle contacts (wand spheres of radius > 0 touch bubbles only, the ground plane z = ground_z
-    everything free), and with check returns the squared diagonal of the bounding box (out: box = lo, hi) of
-    the deviations x − (x_build + v_build·s); inf when a live particle is missing from the list."""
-    for t in range(1, touched[0] + 1):
-        impact[touched[t]] = 0.0
-        burst[touched[t]] = False
-    touched[0] = 0
+                 lambda_col, forces, impact, burst, box):
+    """One pass per substep: resets impact and burst requests, adds the obstacle contacts (wand spheres of
+    radius > 0 touch bubbles only, the ground plane z = ground_z everything free), and with check returns the
+    squared diagonal of the bounding box (out: box = lo, hi) of the deviations x − (x_build + v_build·s); inf
+    when a live particle is missing from the list."""
     tips = False
     if left_r > 0.0 or right_r > 0.0:
         for k in range(film_state.shape[0]):
@@ -342,6 +335,8 @@ def substep_scan(x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check
     hi0 = hi1 = hi2 = -np.inf
     stale = False
     for i in range(x.shape[0]):
+        impact[i] = 0.0
+        burst[i] = False
         if not alive[i]:
             continue
         if check:
@@ -370,8 +365,6 @@ def substep_scan(x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check
             if -vn > impact[i]:
                 impact[i] = -vn
         if impact[i] > 0.0:
-            touched[0] += 1
-            touched[touched[0]] = i
             burst[i] = impact[i] > lambda_col
     box[0] = lo0
     box[1] = lo1
@@ -405,9 +398,9 @@ def deviation_diameter_sq(x, alive, x_build, v_build, listed, s, box):
 
 @njit(cache=True)
 def self_contacts(x, v, mass, alive, active, n_active, seg, cand, d_contact, omega_sq, damping, lambda_col,
-                  forces, impact, burst, touched):
-    """Per active particle: penalty + normal damping from every live candidate closer than d_contact (gather);
-    records newly hit particles in touched (see substep_scan); returns the most contacts of one particle."""
+                  forces, impact, burst):
+    """Per active particle: penalty + normal damping from every live candidate closer than d_contact (gather),
+    raising its impact and burst request (reset by substep_scan); returns the most contacts of one particle."""
     most = 0
     for a in range(n_active):
         i = active[a]
@@ -417,7 +410,6 @@ def self_contacts(x, v, mass, alive, active, n_active, seg, cand, d_contact, ome
         fy = 0.0
         fz = 0.0
         contacts = 0
-        hit_before = impact[i] > 0.0
         for q in range(seg[a], seg[a + 1]):
             j = cand[q]
             if not alive[j]:
@@ -449,21 +441,19 @@ def self_contacts(x, v, mass, alive, active, n_active, seg, cand, d_contact, ome
             forces[i, 1] += fy
             forces[i, 2] += fz
             burst[i] = impact[i] > lambda_col
-            if impact[i] > 0.0 and not hit_before:
-                touched[0] += 1
-                touched[touched[0]] = i
         most = max(most, contacts)
     return most
 
 
 class CollisionsEffect(EffectBase):
-    """Penalty contacts; `impact` (m/s) and `burst_requests` (impact > λ_col) per particle after each apply."""
+    """Penalty contacts; `impact` (m/s, workspace) and state.burst_request (impact > λ_col) per particle after
+    each apply. The candidate list is a cache rebuilt by every `frame`; what carries over frames is state."""
 
     name = "collisions"
 
-    def __init__(self, params: Params, model: Model) -> None:
+    def __init__(self, params: Params, model: Model, physics: Physics | None = None) -> None:
         self.params = params
-        self.max_contacts = 1
+        self.ground_z = (physics or Physics()).floor_z
         self.list_builds = 0
         self.rebuild(model)
 
@@ -507,16 +497,13 @@ class CollisionsEffect(EffectBase):
         self._x_build = np.zeros((n, 3))
         self._v_build = np.zeros((n, 3))
         self._listed = np.zeros(n, dtype=bool)
-        self._x_frame = np.full((n, 3), np.nan)    # positions at the last `frame` (no mean velocity before one)
         self._box = np.zeros(6)
-        self.impact = np.zeros(n)
-        self.burst_requests = np.zeros(n, dtype=bool)
-        self._touched = np.zeros(n + 1, dtype=np.int64)     # [count, particles whose impact is set]
+        self.impact = np.zeros(n)                   # the last substep's approach speeds, m/s (reset every substep)
         self._built = False          # no list yet: the first apply builds one (standalone use needs no frame)
         self._window = 0.0           # prediction window of the list (film seconds)
         self._since_build = 0.0      # film time the substeps advanced since the list was built
         self._frame_dt = 0.0         # the frame length given to `frame` (0 without one: a static prediction)
-        self._since_frame = 0.0
+        self._since_frame = 0.0      # film time since this frame's `frame` (within the frame; state keeps the last)
 
     @property
     def candidates(self) -> int:
@@ -527,17 +514,18 @@ class CollisionsEffect(EffectBase):
         """Once per frame, before the substeps: build the candidate list over the frame's predicted motion
         (`forces`, the frame-constant forces, are not touched)."""
         frame_dt = float(dt)
-        last_dt = self._since_frame
+        last_dt = state.contact_frame_s
         self._frame_dt = frame_dt if math.isfinite(frame_dt) and frame_dt > 0.0 else 0.0
         self._since_frame = 0.0
         if not (self.params.self_collision and self.contact_distance > 0.0):
             return
+        x_frame = state.rows("contact_x_frame", model.n_particles)     # NaN: no last frame since the topology
         if last_dt > 0.0:
-            frame_velocity(state.x, self._x_frame, state.v, model.inv_mass, last_dt, self._v_build)
+            frame_velocity(state.x, x_frame, state.v, model.inv_mass, last_dt, self._v_build)
             self._build(model, state, self._frame_dt, self._v_build)
         else:
             self._build(model, state, self._frame_dt, state.v)
-        self._x_frame[:] = state.x
+        x_frame[:] = state.x
 
     def _build(self, model: Model, state: State, window: float, velocity: np.ndarray) -> None:
         """Predict every particle's path over `window` at `velocity` and list the pairs whose paths come
@@ -591,8 +579,9 @@ class CollisionsEffect(EffectBase):
         spread_sq = substep_scan(state.x, state.v, model.mass, model.inv_mass, state.alive, self._x_build,
                                  self._v_build, self._listed, s, self_on and self._built, model.film_of_vertex,
                                  state.film_state, BUBBLE, _vec(c.left), _vec(c.left_velocity), left_r,
-                                 _vec(c.right), _vec(c.right_velocity), right_r, p.ground, p.ground_z, w2, damping,
-                                 p.lambda_col, forces, self.impact, self.burst_requests, self._touched, self._box)
+                                 _vec(c.right), _vec(c.right_velocity), right_r, p.ground, self.ground_z, w2, damping,
+                                 p.lambda_col, forces, self.impact, state.rows("burst_request", model.n_particles),
+                                 self._box)
         if self_on:
             if not self._built or not self._list_valid(state, spread_sq, s):
                 self._build(model, state, max(self._frame_dt - self._since_frame, 0.0), state.v)
@@ -600,19 +589,20 @@ class CollisionsEffect(EffectBase):
             if self._n_active:
                 most = self_contacts(state.x, state.v, model.mass, state.alive, self._active, self._n_active,
                                      self._seg, self._cand, self.contact_distance, w2, damping, p.lambda_col,
-                                     forces, self.impact, self.burst_requests, self._touched)
-            self.max_contacts = max(1, int(most))
+                                     forces, self.impact, state.burst_request)
+            state.contact_max = max(1, int(most))
         self._since_build += h
         self._since_frame += h
+        state.contact_frame_s = self._since_frame
 
     def omega_sq_bound(self, model: Model, state: State) -> float:
         """Gershgorin: each pair adds ≤ 2ω²·m_j/(m_i+m_j) < 2ω² per side; obstacles add ω²; all times
         max_i m_i·inv_mass_i (contacts are sized by the film's mass, the inertia may carry air too)."""
-        return self.params.contact_omega ** 2 * (4.0 * self.max_contacts + 2.0) * inertia_ratio(model)
+        return self.params.contact_omega ** 2 * (4.0 * state.contact_max + 2.0) * inertia_ratio(model)
 
     def damping_rate(self, model: Model, state: State) -> float:
         c = 2.0 * self.params.damping_ratio * self.params.contact_omega
-        return c * (2.0 * self.max_contacts + 1.0) * inertia_ratio(model)
+        return c * (2.0 * state.contact_max + 1.0) * inertia_ratio(model)
 
 
 def _vec(a: np.ndarray) -> np.ndarray:
@@ -626,7 +616,7 @@ def inertia_ratio(model: Model) -> float:
     return float(np.max(model.mass[free] * model.inv_mass[free])) if np.any(free) else 1.0
 
 
-def build(params: dict, model: Model) -> CollisionsEffect:
-    """Build the collisions effect from scene parameters (see Params)."""
-    reject_unknown("collisions", params, set(Params.__dataclass_fields__))
-    return CollisionsEffect(Params(**params), model)
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> CollisionsEffect:
+    """Build the collisions effect from scene parameters (see Params) and the shared physics (the floor)."""
+    prm, physics = effect_params(Params, "collisions", params, physics)
+    return CollisionsEffect(prm, model, physics)

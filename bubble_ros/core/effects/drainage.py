@@ -13,6 +13,7 @@ slow (seconds), so it runs once per `interval` (default the 0.02 s frame) on the
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -21,17 +22,18 @@ import numpy as np
 from numba import njit
 
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.effects.film_kernels import check_range, parse_enum, reject_unknown, vertex_area_vectors
-from bubble_ros.core.errors import FilmError
+from bubble_ros.core.geometry import vertex_area_vectors
 from bubble_ros.core.model import Control, Model, State
+from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
 LIQUID_DENSITY = 1000.0
 PAPER_THICKNESS_UNIT = 1e-9     # m per paper thickness unit
 PAPER_FRAME = 0.02              # s, the paper's step in which Eq. 15 is applied once
 
 
 class DrainageLaw(Enum):
+    """Which drain rate moves the water."""
+
     PAPER = "paper"
     LUBRICATION = "lubrication"
 
@@ -40,17 +42,13 @@ class DrainageLaw(Enum):
 class Params:
     """Sticky (paper Eq. 15, [20, 30]), the law, viscosity μ (Pa·s, lubrication law), how often it runs (s)."""
 
-    sticky: float = 25.0
-    law: DrainageLaw = DrainageLaw.PAPER
-    viscosity: float = 1e-3
-    interval: float = PAPER_FRAME
+    sticky: float = ranged(25.0, 1.0, 1000.0, "Sticky of paper Eq. 15 (Table 2: [20, 30])")
+    law: DrainageLaw = ranged(DrainageLaw.PAPER, description="paper (Eq. 15) or lubrication (Mysels flux)")
+    viscosity: float = ranged(1e-3, 1e-4, 10.0, "Lubrication law: liquid viscosity μ, Pa s")
+    interval: float = ranged(PAPER_FRAME, 0.0, 1.0, "Drainage runs once per this much time, s")
 
     def __post_init__(self) -> None:
-        check_range("drainage.sticky", self.sticky, 1.0, 1000.0)
-        check_range("drainage.interval", self.interval, 0.0, 1.0)
-        check_range("drainage.viscosity", self.viscosity, 1e-4, 10.0)
-        if not isinstance(self.law, DrainageLaw):
-            raise FilmError(f"drainage.law = {self.law!r} must be a DrainageLaw")
+        check_fields(self, "drainage")
 
 
 @njit(cache=True)
@@ -112,9 +110,9 @@ class DrainageEffect(EffectBase):
 
     name = "drainage"
 
-    def __init__(self, params: Params, model: Model) -> None:
+    def __init__(self, params: Params, model: Model, physics: Physics | None = None) -> None:
         self.params = params
-        self._clock = 0.0
+        self.g = np.array((physics or Physics()).g, dtype=np.float64)
         self.rebuild(model)
 
     def rebuild(self, model: Model) -> None:
@@ -131,14 +129,14 @@ class DrainageEffect(EffectBase):
     def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """Drain the water of the time accumulated since the last pass once it reaches `interval` (in place)."""
         p = self.params
-        self._clock += dt
-        if self._clock < p.interval * (1.0 - 1e-9):
+        state.drain_clock += dt          # film time not drained yet: state, so a checkpoint holds it
+        if state.drain_clock < p.interval * (1.0 - 1e-9):
             return
-        h, self._clock = self._clock, 0.0
+        h, state.drain_clock = state.drain_clock, 0.0
         lub = p.law is DrainageLaw.LUBRICATION
         paper_rate = PAPER_THICKNESS_UNIT / (p.sticky * PAPER_FRAME)
-        lub_coeff = LIQUID_DENSITY * float(np.linalg.norm(GRAVITY)) / (3.0 * p.viscosity)
-        choose_outflow(state.x, state.water, state.thickness, model.ring_ptr, model.ring_nbr, state.alive, GRAVITY,
+        lub_coeff = LIQUID_DENSITY * float(np.linalg.norm(self.g)) / (3.0 * p.viscosity)
+        choose_outflow(state.x, state.water, state.thickness, model.ring_ptr, model.ring_nbr, state.alive, self.g,
                        lub, paper_rate, lub_coeff, h, self._target, self._out)
         gather_water(state.water, state.thickness, model.ring_ptr, model.ring_nbr, self._target, self._out,
                      self._water, self._thickness)
@@ -151,10 +149,7 @@ class DrainageEffect(EffectBase):
             ok = received & (self._area > 0.0)
             state.thickness[ok] = state.water[ok] / self._area[ok]
 
-def build(params: dict, model: Model) -> DrainageEffect:
-    """Build the drainage effect from scene parameters (see Params)."""
-    reject_unknown("drainage", params, set(Params.__dataclass_fields__))
-    prm: dict[str, Any] = dict(params)
-    if "law" in prm:
-        prm["law"] = parse_enum("drainage.law", prm["law"], DrainageLaw)
-    return DrainageEffect(Params(**prm), model)
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> DrainageEffect:
+    """Build the drainage effect from scene parameters (see Params) and the shared physics (g)."""
+    prm, physics = effect_params(Params, "drainage", params, physics)
+    return DrainageEffect(prm, model, physics)

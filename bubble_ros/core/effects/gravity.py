@@ -1,4 +1,4 @@
-"""Gravity (external force of paper Eq. 2): f_i += m_i g on every free particle."""
+"""Gravity (external force of paper Eq. 2): f_i += m_i g on every free particle, g from the scene's physics."""
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -10,14 +10,12 @@ from numba import njit
 
 from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.model import Control, Model, State
-from bubble_ros.core.params import from_mapping, ranged
+from bubble_ros.core.params import Physics, effect_params
 
 
 @dataclass(frozen=True)
 class Params:
-    """Gravitational acceleration vector, m/s^2 (world z up)."""
-
-    g: tuple[float, float, float] = ranged((0.0, 0.0, -9.81), -100.0, 100.0)
+    """No parameters of its own: the acceleration is physics.g."""
 
 
 @njit(cache=True)
@@ -36,15 +34,16 @@ class Gravity(EffectBase):
     name = "gravity"
     per_substep = False
 
-    def __init__(self, params: Params) -> None:
+    def __init__(self, params: Params, physics: Physics | None = None) -> None:
         self.params = params
-        self.g = np.array(params.g, dtype=np.float64)
+        self.g = np.array((physics or Physics()).g, dtype=np.float64)
 
     def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
         """m g into the frame's constant forces (every substep carries them)."""
         gravity_forces(model.mass, model.inv_mass, self.g, forces)
 
 
-def build(params: Mapping[str, Any], model: Model) -> Gravity:
-    """Gravity from its scene parameters (`g`)."""
-    return Gravity(from_mapping(Params, params, "effects.gravity"))
+def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> Gravity:
+    """Gravity of the shared physics (physics.g)."""
+    prm, physics = effect_params(Params, "gravity", params, physics)
+    return Gravity(prm, physics)
