@@ -157,3 +157,74 @@ def test_the_simulator_runs_what_advance_frame_runs():
     twin.state.x[twin.model.boundary] = twin._boundary_target
     assert np.array_equal(sim.state.x, twin.state.x)
     assert dataclasses.asdict(sim.last_report)["substeps"] == sim.substeps
+
+
+class _LoopedSprings(surface_tension.SurfaceTension):
+    """The springs without their one-call substep kernel: advance_frame's Python loop over `apply`."""
+
+    def run_substeps(self, model, state, run) -> bool:  # noqa: ANN001
+        return False
+
+
+@pytest.mark.parametrize("drag", [True, False])
+def test_the_one_call_substep_kernel_gives_the_bits_of_the_python_loop(drag):
+    """surface_tension.run_substeps (springs, frame forces, relaxation, kick, drift and the wire glide in one numba
+    call) gives the same film, bit for bit, as advance_frame looping over `apply` and the integration pass."""
+    air = ("air_drag", "air_inflow", "air_transfer")
+    effects = dict(EFFECTS) if drag else {k: v for k, v in EFFECTS.items() if k not in air}
+    scene = scene_from_mapping({"name": "loop", "tool": {"particles": 400, "w_e": 0.03}, "effects": effects})
+    fused, looped = Simulation(scene), Simulation(scene)
+    springs = next(i for i, (name, _) in enumerate(looped.effects) if name == "surface_tension")
+    params = looped.effects[springs][1].params
+    looped.effects[springs] = ("surface_tension", _LoopedSprings(params, looped.model))
+    for sim in (fused, looped):
+        _blow(sim, 25)
+    assert fused.substeps > 1 and fused.counters["bubbles"] == looped.counters["bubbles"]
+    assert np.array_equal(fused.state.x, looped.state.x)
+    assert np.array_equal(fused.state.v, looped.state.v)
+    assert fused.timings["integrate"] == 0.0 < looped.timings["integrate"]      # the kernel did integrate
+
+
+def _disc_pair(light: float):
+    """Two 5 cm disc films in one model (rims kinematic), the second `light` × the first's mass per particle."""
+    from bubble_ros.apps.accuracy_cases import disc_film, model_from_mesh, state_for
+
+    x, tri, rim = disc_film(0.05, 8)
+    n = x.shape[0]
+    x2 = np.concatenate([x, x + [0.2, 0.0, 0.0]])
+    tri2 = np.concatenate([tri, tri + n])
+    mass = np.concatenate([np.full(n, 1e-6), np.full(n, light * 1e-6)])
+    pair = model_from_mesh(x2, tri2, np.concatenate([rim, rim + n]), mass, film_sizes=[n, n])
+    singles = [model_from_mesh(x2[k * n:(k + 1) * n], tri, rim, m, film_sizes=[n])
+               for k, m in enumerate((1e-6, light * 1e-6))]
+    rng = np.random.default_rng(4)
+    v = rng.normal(0.0, 0.05, (2 * n, 3))
+    v[np.concatenate([rim, rim + n])] = 0.0
+    stretched = x2 + 0.05 * (x2 - np.repeat([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0]], n, axis=0)) * [1.0, 1.0, 0.0]
+    pair_state = state_for(pair, stretched, 1e-6)
+    pair_state.v[:] = v
+    single_states = []
+    for k, model in enumerate(singles):
+        state = state_for(model, stretched[k * n:(k + 1) * n].copy(), 1e-6)
+        state.v[:] = v[k * n:(k + 1) * n]
+        single_states.append(state)
+    return n, pair, pair_state, singles, single_states
+
+
+def test_each_film_takes_its_own_substeps_and_moves_as_if_alone():
+    """With two films and springs as the only per-substep force, each film gets the substeps of its own bound
+    (film_parts_plan): the light film's 3× higher ω no longer sets the step of the other, and each film ends the
+    frame with the same bits as the same film stepped alone."""
+    n, pair, pair_state, singles, single_states = _disc_pair(light=1.0 / 9.0)
+    effect = surface_tension.build({"kd": 1e-7}, pair)
+    options = integrate.FrameOptions()
+    parts = integrate.film_parts_plan(pair, pair_state, effect, 0.02, options, False)
+    assert parts is not None and parts.n[1] >= 2.5 * parts.n[0] and parts.report.substeps == parts.n[1]
+    report = integrate.advance_frame(pair, pair_state, Control(), [effect], 0.02, safety=options.safety)
+    assert report.substeps == parts.n[1]
+    for k, (model, state) in enumerate(zip(singles, single_states, strict=True)):
+        alone = integrate.advance_frame(model, state, Control(), [surface_tension.build({"kd": 1e-7}, model)], 0.02,
+                                        safety=options.safety)
+        assert alone.substeps == parts.n[k]
+        assert np.array_equal(pair_state.x[k * n:(k + 1) * n], state.x)
+        assert np.array_equal(pair_state.v[k * n:(k + 1) * n], state.v)

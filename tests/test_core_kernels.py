@@ -392,6 +392,74 @@ def test_block_gershgorin_bound_covers_the_true_highest_frequency_stretched_or_c
     assert bound <= (2.0 * model.inv_mass * scalar).max() * (1 + 1e-12)
 
 
+def _unscaled_block_bound(y, model, rest, E, inv_mass):
+    """The block bound without the symmetric scaling: max_i E_i inv_m_i (min(row sum of K_ii, Σ‖C_ij‖) + Σ‖C_ij‖)."""
+    rows = np.repeat(np.arange(len(y)), np.diff(model.ring_ptr))
+    e = y[model.ring_nbr] - y[rows]
+    length = np.linalg.norm(e, axis=1)
+    u = e / length[:, None]
+    g = (length - rest) / length
+    blocks = g[:, None, None] * np.eye(3) + (1.0 - g)[:, None, None] * u[:, :, None] * u[:, None, :]
+    k_ii = np.zeros((len(y), 3, 3))
+    np.add.at(k_ii, rows, blocks)
+    off = np.bincount(rows, weights=np.maximum(1.0, np.abs(g)), minlength=len(y))
+    diag = np.minimum(np.abs(k_ii).sum(axis=2).max(axis=1), off)
+    return float((E * inv_mass * (diag + off)).max())
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(seed=st_.integers(0, 2**31 - 1), spread=st_.floats(1.0, 30.0), stretch=st_.floats(0.8, 1.2),
+       light=st_.integers(0, 3))
+def test_symmetrically_scaled_bound_covers_the_true_highest_frequency_with_uneven_masses(seed, spread, stretch,
+                                                                                         light):
+    """With masses spread by up to 30× and a few light vertices (seam slivers), the bound (the smaller of the
+    unscaled rows and the rows of D^½ L D^½) stays above the true λ_max of M⁻¹K and never above the unscaled one."""
+    x, tri, border = grid_film(n=6, size=0.05, jitter=0.3, seed=seed % 1000)
+    model = make_model(x, tri, border)
+    rng = np.random.default_rng(seed)
+    inv_mass = model.inv_mass * rng.uniform(1.0, spread, size=len(x))
+    inv_mass[rng.choice(np.flatnonzero(inv_mass > 0), size=light, replace=False)] *= 20.0
+    y = np.ascontiguousarray(x * stretch)
+    y[:, 2] = rng.normal(0.0, 1e-3, size=len(x))
+    E = rng.uniform(0.01, 0.07, size=len(x))
+    rest = model.ring_rest
+
+    def forces(z):
+        f = np.zeros_like(z)
+        st.spring_forces(z, np.zeros_like(z), model.ring_ptr, model.ring_nbr, rest, E, 0.0, f)
+        return f
+
+    bound = st.spring_omega_sq(y, model.ring_ptr, model.ring_nbr, rest, E, inv_mass)
+    free = np.repeat(inv_mass > 0, 3)
+    K = numeric_stiffness(model, y, forces)[np.ix_(free, free)]
+    true = np.abs(np.linalg.eigvals(np.repeat(inv_mass, 3)[free][:, None] * K)).max()
+    assert true <= bound * (1 + 1e-9)
+    assert bound <= _unscaled_block_bound(y, model, rest, E, inv_mass) * (1 + 1e-12)
+
+
+def test_one_light_vertex_no_longer_sets_the_bound_at_its_neighbours_stiffness():
+    """A vertex 20× lighter than the rest (a seam sliver) is a local mode at about its own K_ii/m: the scaled bound
+    is at least 30 % below the unscaled one there, and still above the true λ_max."""
+    x, tri, border = grid_film(n=6, size=0.05, jitter=0.0)
+    model = make_model(x, tri, border)
+    inv_mass = model.inv_mass.copy()
+    centre = int(np.argmin(np.linalg.norm(x - x.mean(axis=0), axis=1)))
+    inv_mass[centre] *= 20.0
+    E = np.full(len(x), 0.06)
+    bound = st.spring_omega_sq(x, model.ring_ptr, model.ring_nbr, model.ring_rest, E, inv_mass)
+    unscaled = _unscaled_block_bound(x, model, model.ring_rest, E, inv_mass)
+
+    def forces(z):
+        f = np.zeros_like(z)
+        st.spring_forces(z, np.zeros_like(z), model.ring_ptr, model.ring_nbr, model.ring_rest, E, 0.0, f)
+        return f
+
+    free = np.repeat(inv_mass > 0, 3)
+    K = numeric_stiffness(model, x, forces)[np.ix_(free, free)]
+    true = np.abs(np.linalg.eigvals(np.repeat(inv_mass, 3)[free][:, None] * K)).max()
+    assert true <= bound <= 0.7 * unscaled
+
+
 def test_coincident_vertices_and_degenerate_triangles_stay_finite():
     x, tri, border = grid_film(n=5, jitter=0.0)
     model = make_model(x, tri, border)

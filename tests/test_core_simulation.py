@@ -212,6 +212,7 @@ def test_boundary_moves_within_the_frame_not_in_one_jump():
     b = sim.model.boundary
     seen = []
     effect = dict(sim.effects)["surface_tension"]          # a per-substep effect sees every substep
+    effect.run_substeps = lambda m, s, run: False          # of the Python loop (the one-call kernel: same bits)
     original = effect.apply
     effect.apply = lambda m, s, c, f, h: (seen.append(s.x[b[0]].copy()), original(m, s, c, f, h))
     sim.step(Control(left=LEFT0 + [0.0, 0.1, 0.0], right=RIGHT0 + [0.0, 0.1, 0.0]))

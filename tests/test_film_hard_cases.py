@@ -45,7 +45,7 @@ MAX_STRETCH_HARD = 50.0   # for the abuse cases (teleports, flicks, crossing wan
 SETTLE_S = 0.2            # s at the start the speed check skips
 BILLOW_MIN_M = 0.03       # a sweep pushes the film's centre at least this far behind the wire
 SCENES = ("default", "fig10a")
-# fig10a now differs from default only by its resolution, so it runs finer (stiffer springs, more substeps).
+# fig10a differs from default by its resolution and its air-loaded inertia (tool.air_mass), so it runs finer.
 PARTICLES = {"default": 600, "fig10a": 1200}         # the short cases
 LONG_PARTICLES = {"default": 250, "fig10a": 400}     # the figure-eight and the blow_and_close loop
 # Sweeps stretch the film more the finer it is and the longer they last (1 m/s: 2.6× at 1200 particles

@@ -43,7 +43,8 @@ def test_every_row_has_finite_positive_figures(tiny: ss.SceneResult) -> None:
         assert math.isfinite(r.speedup) and r.speedup > 0.0
         assert {"wire", "topology", "geometry", "integrate", "other", *r.effects} == set(r.stages)
         assert all(v >= 0.0 and math.isfinite(v) for v in r.stages.values())
-        assert r.stages["surface_tension"] > 0.0 and r.stages["integrate"] > 0.0
+        # springs are the only per-substep force: their one-call kernel integrates too (integrate.py's loop idle)
+        assert r.stages["surface_tension"] > 0.0 and r.stages["integrate"] == 0.0
     assert tiny.rows[0].speedup == pytest.approx(1.0)
     assert all(r.same_as_first_thread is None for r in tiny.rows)    # one thread count: nothing to compare
 

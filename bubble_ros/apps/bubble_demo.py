@@ -23,7 +23,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--speed", type=float, default=1.0, help="input speed factor (1 = real time)")
     parser.add_argument("--rrd", default="out/demo.rrd", help="Rerun recording to write (default: out/demo.rrd)")
     parser.add_argument("--spawn", action="store_true", help="also open a Rerun viewer")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="simulator numba threads (default: config/simulator.yaml's)")
     return parser.parse_args(argv)
+
+
+def stepping_summary(simulated_s: float, busy_s: float, skipped_frames: int) -> str:
+    """How fast the simulator stepped: simulated seconds per wall second spent stepping (> 1: faster than the
+    visitor's hand), and the frames it had to jump over to keep up."""
+    factor = f"{simulated_s / busy_s:.2f}× real time" if busy_s > 0.0 else "no stepping"
+    return f"stepped {simulated_s:.2f} simulated s in {busy_s:.2f} s of stepping ({factor}), " \
+           f"{skipped_frames} frames skipped to keep up"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
                                                                seed=args.seed, duration_s=args.duration,
                                                                speed=args.speed))
         stabilizer = StabilizerNode()
-        simulator = SimulatorNode(parameter_overrides=p(scene=args.scene))
+        simulator = SimulatorNode(parameter_overrides=p(scene=args.scene) if args.threads is None
+                                  else p(scene=args.scene, threads=args.threads))
         visualizer = VisualizerNode(parameter_overrides=p(
             output="save_and_connect" if args.spawn else "save", rrd_path=str(rrd), film_interval_s=0.04))
         graph = (skeleton, stabilizer, simulator, visualizer)
@@ -91,6 +102,10 @@ def main(argv: list[str] | None = None) -> int:
                        f"{snap.positions.shape[0]} particles, {len(snap.film_states)} film(s), "
                        f"solution {snap.solution_level:.2f}) -> {vis_node.meshes} meshes in Rerun; "
                        f"wall {time.monotonic() - started:.1f} s")
+            counters = sim.driver.counters
+            stepping = stepping_summary(counters.frames * sim.driver.simulation.scene.frame_dt, sim.busy_s,
+                                        counters.skipped_frames)
+            summary += f"\nbubble_demo: simulator {stepping}"
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

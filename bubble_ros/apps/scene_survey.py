@@ -430,8 +430,9 @@ def format_tables(results: Sequence[SceneResult], baseline: dict[tuple[str, str,
         out += ["", f"note: median > {CONTENDED} × best frame (other processes holding a core?): {', '.join(slow)}"]
     cols = _stage_columns(results)
     out += ["", "Per-stage split, mean ms per frame (`Simulation.timings`; an effect's column holds its per-frame "
-            "`frame` and its per-substep `apply` calls; other = stability bound, guard checkpoint and check, "
-            "boundary):",
+            "`frame` and its per-substep `apply` calls; when it is the only per-substep effect, surface_tension runs "
+            "the whole substep loop in one call (`run_substeps`), so its column holds the integration too and "
+            "integrate is 0; other = stability bound, guard checkpoint and check, boundary):",
             "", "| scene | config | threads | total (mean) | " + " | ".join(cols) + " |",
             "|---|---|---:|---:|" + "---:|" * len(cols)]
     for res in results:

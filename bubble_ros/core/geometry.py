@@ -1,7 +1,9 @@
 """Per-vertex mesh geometry kernels: Meyer mixed Voronoi areas, normals, area gradient, volume, thickness.
 
 Every per-vertex quantity is a gather over the vertex→triangle CSR (`vt_ptr`, `vt_tri`), so each output
-entry is written by one loop iteration only and serial/parallel runs give the same bits.
+entry is written by one loop iteration only and serial/parallel runs give the same bits. The once-per-frame
+areas, normals and film volumes (MeshGeometry) take one parallel pass over the triangles (each corner's share,
+each triangle's normal and volume term) and one gather over the vertices.
 """
 from __future__ import annotations
 
@@ -20,74 +22,166 @@ def _corner(tri: np.ndarray, t: int, i: int) -> tuple[int, int]:
     return a, b
 
 
+@njit(cache=True, inline="always")
+def _mixed_area(cross: float, dot_p: float, dot_q: float, dot_r: float, lpq: float, lpr: float) -> float:
+    """Meyer's mixed-area share of one triangle corner p (angle dots at p, q, r; |pq|², |pr|²; |pq × pr|)."""
+    if cross <= 0.0:
+        return 0.0
+    area = 0.5 * cross
+    if dot_p < 0.0:
+        return 0.5 * area
+    if dot_q < 0.0 or dot_r < 0.0:
+        return 0.25 * area
+    return (lpr * dot_q / cross + lpq * dot_r / cross) / 8.0
+
+
 @njit(cache=True, parallel=True)
-def voronoi_areas(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
-    """Meyer et al. (2003) mixed Voronoi area of every vertex (N,), m^2; 0 for a vertex in no triangle."""
-    n = vt_ptr.shape[0] - 1
-    out = np.zeros(n)
-    for i in prange(n):
-        acc = 0.0
+def triangle_terms(x, triangles, corner_area, tri_normal, tri_volume):  # pragma: no cover - numba
+    """Per triangle (a, b, c): each corner's mixed-area share (corner_area (T,3)), the area-weighted normal
+    (b − a) × (c − a) (tri_normal (T,3)) and x_a·(x_b × x_c)/6 (tri_volume (T,)).
+
+    Each corner is evaluated with corner p's own cyclic edge vectors pq, pr, qr (q, r the next corners), so
+    the values are those a per-vertex loop over the corner gives, bit for bit (a − b = −(b − a) exactly)."""
+    for t in prange(triangles.shape[0]):
+        a, b, c = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        ab0 = x[b, 0] - x[a, 0]
+        ab1 = x[b, 1] - x[a, 1]
+        ab2 = x[b, 2] - x[a, 2]
+        bc0 = x[c, 0] - x[b, 0]
+        bc1 = x[c, 1] - x[b, 1]
+        bc2 = x[c, 2] - x[b, 2]
+        ca0 = x[a, 0] - x[c, 0]
+        ca1 = x[a, 1] - x[c, 1]
+        ca2 = x[a, 2] - x[c, 2]
+        ac0 = x[c, 0] - x[a, 0]
+        ac1 = x[c, 1] - x[a, 1]
+        ac2 = x[c, 2] - x[a, 2]
+        ba0 = x[a, 0] - x[b, 0]
+        ba1 = x[a, 1] - x[b, 1]
+        ba2 = x[a, 2] - x[b, 2]
+        cb0 = x[b, 0] - x[c, 0]
+        cb1 = x[b, 1] - x[c, 1]
+        cb2 = x[b, 2] - x[c, 2]
+        lab = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
+        lbc = bc0 * bc0 + bc1 * bc1 + bc2 * bc2
+        lca = ac0 * ac0 + ac1 * ac1 + ac2 * ac2
+        # corner a: pq = ab, pr = ac, qr = bc
+        na0 = ab1 * ac2 - ab2 * ac1
+        na1 = ab2 * ac0 - ab0 * ac2
+        na2 = ab0 * ac1 - ab1 * ac0
+        corner_area[t, 0] = _mixed_area(np.sqrt(na0 * na0 + na1 * na1 + na2 * na2),
+                                        ab0 * ac0 + ab1 * ac1 + ab2 * ac2,
+                                        -(ab0 * bc0 + ab1 * bc1 + ab2 * bc2),
+                                        ac0 * bc0 + ac1 * bc1 + ac2 * bc2, lab, lca)
+        # corner b: pq = bc, pr = ba, qr = ca
+        nb0 = bc1 * ba2 - bc2 * ba1
+        nb1 = bc2 * ba0 - bc0 * ba2
+        nb2 = bc0 * ba1 - bc1 * ba0
+        corner_area[t, 1] = _mixed_area(np.sqrt(nb0 * nb0 + nb1 * nb1 + nb2 * nb2),
+                                        bc0 * ba0 + bc1 * ba1 + bc2 * ba2,
+                                        -(bc0 * ca0 + bc1 * ca1 + bc2 * ca2),
+                                        ba0 * ca0 + ba1 * ca1 + ba2 * ca2, lbc, lab)
+        # corner c: pq = ca, pr = cb, qr = ab
+        nc0 = ca1 * cb2 - ca2 * cb1
+        nc1 = ca2 * cb0 - ca0 * cb2
+        nc2 = ca0 * cb1 - ca1 * cb0
+        corner_area[t, 2] = _mixed_area(np.sqrt(nc0 * nc0 + nc1 * nc1 + nc2 * nc2),
+                                        ca0 * cb0 + ca1 * cb1 + ca2 * cb2,
+                                        -(ca0 * ab0 + ca1 * ab1 + ca2 * ab2),
+                                        cb0 * ab0 + cb1 * ab1 + cb2 * ab2, lca, lbc)
+        tri_normal[t, 0] = na0
+        tri_normal[t, 1] = na1
+        tri_normal[t, 2] = na2
+        tri_volume[t] = (x[a, 0] * (x[b, 1] * x[c, 2] - x[b, 2] * x[c, 1])
+                         + x[a, 1] * (x[b, 2] * x[c, 0] - x[b, 0] * x[c, 2])
+                         + x[a, 2] * (x[b, 0] * x[c, 1] - x[b, 1] * x[c, 0])) / 6.0
+
+
+@njit(cache=True, parallel=True)
+def vertex_corners(triangles, vt_ptr, vt_tri):  # pragma: no cover - numba
+    """The flat corner index 3t + k of each vertex→triangle entry (vertex i is corner k of triangle t)."""
+    out = np.empty(vt_tri.shape[0], dtype=np.int64)
+    for i in prange(vt_ptr.shape[0] - 1):
         for e in range(vt_ptr[i], vt_ptr[i + 1]):
             t = vt_tri[e]
-            j, k = _corner(triangles, t, i)
-            pq0 = x[j, 0] - x[i, 0]
-            pq1 = x[j, 1] - x[i, 1]
-            pq2 = x[j, 2] - x[i, 2]
-            pr0 = x[k, 0] - x[i, 0]
-            pr1 = x[k, 1] - x[i, 1]
-            pr2 = x[k, 2] - x[i, 2]
-            qr0 = x[k, 0] - x[j, 0]
-            qr1 = x[k, 1] - x[j, 1]
-            qr2 = x[k, 2] - x[j, 2]
-            c0 = pq1 * pr2 - pq2 * pr1
-            c1 = pq2 * pr0 - pq0 * pr2
-            c2 = pq0 * pr1 - pq1 * pr0
-            cross = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-            if cross <= 0.0:
-                continue
-            area = 0.5 * cross
-            dot_p = pq0 * pr0 + pq1 * pr1 + pq2 * pr2            # angle at i
-            dot_q = -(pq0 * qr0 + pq1 * qr1 + pq2 * qr2)          # angle at j
-            dot_r = pr0 * qr0 + pr1 * qr1 + pr2 * qr2             # angle at k
-            if dot_p < 0.0:
-                acc += 0.5 * area
-            elif dot_q < 0.0 or dot_r < 0.0:
-                acc += 0.25 * area
-            else:
-                lpq = pq0 * pq0 + pq1 * pq1 + pq2 * pq2
-                lpr = pr0 * pr0 + pr1 * pr1 + pr2 * pr2
-                acc += (lpr * dot_q / cross + lpq * dot_r / cross) / 8.0
-        out[i] = acc
+            k = 0 if triangles[t, 0] == i else (1 if triangles[t, 1] == i else 2)
+            out[e] = 3 * t + k
     return out
 
 
 @njit(cache=True, parallel=True)
-def vertex_normals(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
-    """Area-weighted unit normals (N,3) following the triangles' orientation; 0 for an isolated vertex."""
-    n = vt_ptr.shape[0] - 1
-    out = np.zeros((n, 3))
-    for i in prange(n):
+def gather_vertex_terms(vt_ptr, vt_corner, corner_area, tri_normal, area, normal):  # pragma: no cover - numba
+    """area_i = Σ its corners' mixed-area shares, normal_i = the unit sum of its triangles' normals (0 if none),
+    summed in vertex→triangle order: one write per vertex, the same bits on any thread count."""
+    flat = corner_area.reshape(-1)
+    for i in prange(vt_ptr.shape[0] - 1):
+        acc = 0.0
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
         for e in range(vt_ptr[i], vt_ptr[i + 1]):
-            t = vt_tri[e]
-            a, b, c = triangles[t, 0], triangles[t, 1], triangles[t, 2]
-            u0 = x[b, 0] - x[a, 0]
-            u1 = x[b, 1] - x[a, 1]
-            u2 = x[b, 2] - x[a, 2]
-            w0 = x[c, 0] - x[a, 0]
-            w1 = x[c, 1] - x[a, 1]
-            w2 = x[c, 2] - x[a, 2]
-            s0 += u1 * w2 - u2 * w1
-            s1 += u2 * w0 - u0 * w2
-            s2 += u0 * w1 - u1 * w0
+            q = vt_corner[e]
+            t = q // 3
+            acc += flat[q]
+            s0 += tri_normal[t, 0]
+            s1 += tri_normal[t, 1]
+            s2 += tri_normal[t, 2]
+        area[i] = acc
         norm = np.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
         if norm > 0.0:
-            out[i, 0] = s0 / norm
-            out[i, 1] = s1 / norm
-            out[i, 2] = s2 / norm
+            normal[i, 0] = s0 / norm
+            normal[i, 1] = s1 / norm
+            normal[i, 2] = s2 / norm
+        else:
+            normal[i, 0] = 0.0
+            normal[i, 1] = 0.0
+            normal[i, 2] = 0.0
+
+
+@njit(cache=True)
+def sum_film_volumes(triangles, film_of_vertex, tri_volume, n_films):  # pragma: no cover - numba
+    """Signed enclosed volume per film (F,): tri_volume summed in triangle order into the film of its first vertex."""
+    out = np.zeros(n_films)
+    for t in range(triangles.shape[0]):
+        out[film_of_vertex[triangles[t, 0]]] += tri_volume[t]
     return out
+
+
+class MeshGeometry:
+    """The once-per-frame geometry of one topology (Meyer areas, unit normals, film volumes) in one triangle pass
+    and one vertex gather; holds the per-topology corner index and per-triangle workspace."""
+
+    def __init__(self, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray, film_of_vertex: np.ndarray,
+                 n_films: int) -> None:
+        self.triangles = triangles
+        self.vt_ptr = vt_ptr
+        self.film_of_vertex = film_of_vertex
+        self.n_films = int(n_films)
+        self.vt_corner = vertex_corners(triangles, vt_ptr, vt_tri)
+        n_tri = triangles.shape[0]
+        self._corner_area = np.empty((n_tri, 3))
+        self._tri_normal = np.empty((n_tri, 3))
+        self._tri_volume = np.empty(n_tri)
+
+    def compute(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(area (N,) m², normal (N,3), film_volume (F,) m³) at positions x, as new arrays: the same bits as
+        voronoi_areas, vertex_normals and film_volumes."""
+        n = self.vt_ptr.shape[0] - 1
+        area = np.empty(n)
+        normal = np.empty((n, 3))
+        triangle_terms(x, self.triangles, self._corner_area, self._tri_normal, self._tri_volume)
+        gather_vertex_terms(self.vt_ptr, self.vt_corner, self._corner_area, self._tri_normal, area, normal)
+        return area, normal, sum_film_volumes(self.triangles, self.film_of_vertex, self._tri_volume, self.n_films)
+
+
+def voronoi_areas(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
+    """Meyer et al. (2003) mixed Voronoi area of every vertex (N,), m^2; 0 for a vertex in no triangle."""
+    return MeshGeometry(triangles, vt_ptr, vt_tri, np.zeros(vt_ptr.shape[0] - 1, np.int32), 1).compute(x)[0]
+
+
+def vertex_normals(x: np.ndarray, triangles: np.ndarray, vt_ptr: np.ndarray, vt_tri: np.ndarray) -> np.ndarray:
+    """Area-weighted unit normals (N,3) following the triangles' orientation; 0 for an isolated vertex."""
+    return MeshGeometry(triangles, vt_ptr, vt_tri, np.zeros(vt_ptr.shape[0] - 1, np.int32), 1).compute(x)[1]
 
 
 @njit(cache=True, parallel=True)

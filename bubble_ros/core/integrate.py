@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.model import Control, Model, State
+from bubble_ros.core.model import Control, Model, Relaxation, State
 from bubble_ros.core.params import check_range
 
 DEFAULT_MAX_SUBSTEPS = 4096
@@ -424,6 +424,73 @@ class FrameOptions:
     refine: int = 1                  # the plausibility guard's redo: refine × the bound's substeps
 
 
+@dataclass(frozen=True)
+class SubstepRun:
+    """A frame's substeps for an effect that runs them itself (`run_substeps`), by independent parts (whole films:
+    no spring joins two): part k is particles vertex_offsets[k]..[k+1]-1, springs spring_offsets[k]..[k+1]-1 and
+    boundary entries boundary_offsets[k]..[k+1]-1, stepped n[k] times by h[k] with the relaxation's per-substep
+    decay[k]. All with the frame-constant forces, the air drag's relaxation (None: plain semi-implicit Euler) and
+    the kinematic particles gliding from boundary_start onto boundary_target. One part: the whole model."""
+
+    n: np.ndarray                    # (P,) int64
+    h: np.ndarray                    # (P,) s
+    decay: np.ndarray                # (P,)
+    vertex_offsets: np.ndarray       # (P+1,) int64
+    spring_offsets: np.ndarray       # (P+1,) int64
+    boundary_offsets: np.ndarray     # (P+1,) int64
+    frame_forces: np.ndarray
+    relaxation: Relaxation | None
+    boundary: np.ndarray
+    boundary_start: np.ndarray
+    boundary_target: np.ndarray
+
+
+@dataclass(frozen=True)
+class PartPlan:
+    """Each film's own substeps (n, h, decay per film), the offsets SubstepRun needs, and the frame's report."""
+
+    n: np.ndarray
+    h: np.ndarray
+    vertex_offsets: np.ndarray
+    spring_offsets: np.ndarray
+    boundary_offsets: np.ndarray
+    report: FrameReport
+
+
+def film_parts_plan(model: Model, state: State, effect: Any, frame_dt: float, options: FrameOptions,
+                    boundary_used: bool) -> PartPlan | None:
+    """One substep plan per film when the only per-substep effect bounds each film (`film_bounds`): a film needs
+    no smaller step than its own stiffness asks for (a fresh film next to a bubble with a thick seam, a bursting
+    remnant). None when it cannot: one film, springs not in film order, or the wire's particles in two films."""
+    if model.n_films < 2:
+        return None
+    bounds = effect.film_bounds(model, state)
+    if bounds is None:
+        return None
+    si = model.spring_i
+    if si.shape[0] > 1 and np.any(si[1:] < si[:-1]):
+        return None
+    offsets = model.film_offsets.astype(np.int64)
+    films_b = model.film_of_vertex[model.boundary] if boundary_used else np.zeros(0, np.int64)
+    if films_b.shape[0] > 1 and np.any(films_b[1:] < films_b[:-1]):
+        return None
+    refine = max(int(options.refine), 1)
+    omega_sq, damping = bounds
+    n = np.zeros(model.n_films, np.int64)
+    h = np.zeros(model.n_films)
+    required, clamped = 0, False
+    for k in range(model.n_films):
+        plan = substep_plan(frame_dt, float(omega_sq[k]), float(damping[k]), options.safety,
+                            options.max_substeps * refine)
+        n[k], h[k] = max(int(plan.n), 1) * refine, float(plan.h) / refine
+        if plan.clamped:
+            h[k] = min(h[k], max_stable_step(float(omega_sq[k]), float(damping[k]), options.safety))
+        required, clamped = max(required, plan.required), clamped or plan.clamped
+    report = FrameReport(int(n.max()), clamped, float(omega_sq.max()), float(damping.max()), 0, required)
+    return PartPlan(n, h, offsets, np.searchsorted(si, offsets).astype(np.int64),
+                    np.searchsorted(films_b, np.arange(model.n_films + 1)).astype(np.int64), report)
+
+
 def _timed(timings: dict[str, float] | None, key: str, t0: float) -> float:
     t1 = time.perf_counter()
     if timings is not None:
@@ -481,17 +548,35 @@ def advance_frame(model: Model, state: State, control: Control, effects: Sequenc
     f = np.zeros_like(state.x) if forces is None else forces
     g = np.zeros_like(state.x) if frame_forces is None else frame_forces
     frame_work(model, state, control, effects, frame_dt, g, timings)
-    n, h, plan, omega_sq, damping = frame_plan(model, state, effects, frame_dt, options)
     stiff = [e for e in effects if e.per_substep]
     implicit = integrator is Integrator.IMPLICIT
-    mass = inertia(model) if implicit else model.mass       # fixed within the frame
-    relax = next((r for r in (e.relaxation() for e in effects) if r is not None), None)
-    decay = math.exp(-relax.rate * h) if relax is not None else 1.0
     b = model.boundary
     gliding = kinematic_target is not None and b.shape[0] > 0
     b_start = state.x[b] if gliding else None
-    cg = 0
+    relax = next((r for r in (e.relaxation() for e in effects) if r is not None), None)
     t_start = state.time
+    if not implicit and len(stiff) == 1:        # one stiff effect may run the whole loop in one kernel call
+        t0 = time.perf_counter()
+        parts = film_parts_plan(model, state, stiff[0], frame_dt, options, gliding)
+        if parts is None:
+            n, h, plan, omega_sq, damping = frame_plan(model, state, effects, frame_dt, options)
+            parts = PartPlan(np.array([n], np.int64), np.array([h]), np.array([0, n_particles], np.int64),
+                             np.array([0, model.n_springs], np.int64), np.array([0, b.shape[0] if gliding else 0],
+                                                                                 np.int64),
+                             FrameReport(n, plan.clamped, omega_sq, damping, 0, plan.required))
+        empty = np.zeros((0, 3))
+        decay = np.array([math.exp(-relax.rate * hk) if relax is not None else 1.0 for hk in parts.h])
+        run = SubstepRun(parts.n, parts.h, decay, parts.vertex_offsets, parts.spring_offsets, parts.boundary_offsets,
+                         g, relax, b if gliding else np.zeros(0, b.dtype), b_start if b_start is not None else empty,
+                         kinematic_target if gliding and kinematic_target is not None else empty)
+        if stiff[0].run_substeps(model, state, run):
+            _timed(timings, stiff[0].name, t0)
+            state.time = t_start + frame_dt
+            return parts.report
+    n, h, plan, omega_sq, damping = frame_plan(model, state, effects, frame_dt, options)
+    mass = inertia(model) if implicit else model.mass       # fixed within the frame
+    decay_h = math.exp(-relax.rate * h) if relax is not None else 1.0
+    cg = 0
     for step in range(1, n + 1):
         f[:] = g
         for e in stiff:
@@ -502,7 +587,7 @@ def advance_frame(model: Model, state: State, control: Control, effects: Sequenc
         if implicit:
             if relax is not None:
                 relax_velocities(state.v, model.inv_mass, h, relax.target, relax.normal, relax.quadratic,
-                                 relax.active, decay)
+                                 relax.active, decay_h)
             jacobians = [j for j in (e.jacobian(model, state) for e in stiff) if j is not None]
             if not jacobians:
                 raise FilmError("the implicit integrator needs an effect with a spring Jacobian (surface_tension)")
@@ -512,7 +597,7 @@ def advance_frame(model: Model, state: State, control: Control, effects: Sequenc
             symplectic_euler(state.x, state.v, f, model.inv_mass, h)
         else:
             relaxed_euler(state.x, state.v, f, model.inv_mass, h, relax.target, relax.normal, relax.quadratic,
-                          relax.active, decay)
+                          relax.active, decay_h)
         if gliding:      # kinematic wire particles glide onto the wire, whatever the integrator does
             glide(state.x, b, b_start, kinematic_target, step / n)
         state.time += h

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from bubble_ros.core.params import ranged
 
@@ -40,32 +40,59 @@ class FrameCheck:
         return self.finite and self.max_speed <= speed_limit and self.max_stretch <= params.max_stretch
 
 
-@njit(cache=True)
+CHECK_CHUNK = 1024      # particles per chunk of the parallel frame check (fixed: results do not depend on threads)
+
+
+@njit(cache=True, inline="always")
+def _worse(current: float, value: float) -> float:
+    """The running maximum, a non-finite value turning it into inf for good."""
+    if value > current or not math.isfinite(value):
+        return value if math.isfinite(value) else math.inf
+    return current
+
+
+@njit(cache=True, parallel=True)
 def frame_extremes(x, v, inv_mass, alive, ring_ptr, ring_nbr, ring_rest):  # pragma: no cover - numba
-    """(max |v| of free live particles, max |x_j − x_i| / rest over live edges, all x and v finite)."""
+    """(max |v| of free live particles, max |x_j − x_i| / rest over live edges, all x and v finite).
+
+    Each edge is measured once, from its lower-index end (the one-ring lists both directions with the same
+    rest length, topology.ring_csr). Fixed chunks of particles run in parallel; maxima and the finite flag
+    combine exactly, so the result is the same for any thread count."""
+    n = x.shape[0]
+    n_chunks = (n + CHECK_CHUNK - 1) // CHECK_CHUNK
+    vmax_c = np.zeros(n_chunks)
+    smax_c = np.zeros(n_chunks)
+    finite_c = np.ones(n_chunks, dtype=np.bool_)
+    for c in prange(n_chunks):
+        finite = True
+        vmax = 0.0
+        smax = 0.0
+        for i in range(c * CHECK_CHUNK, min(n, (c + 1) * CHECK_CHUNK)):
+            for d in range(3):
+                if not (math.isfinite(x[i, d]) and math.isfinite(v[i, d])):
+                    finite = False
+            if not alive[i]:
+                continue
+            if inv_mass[i] > 0.0:
+                vmax = _worse(vmax, math.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]))
+            for p in range(ring_ptr[i], ring_ptr[i + 1]):
+                j = ring_nbr[p]
+                if j < i or not alive[j] or ring_rest[p] <= 0.0:
+                    continue
+                dx = x[j, 0] - x[i, 0]
+                dy = x[j, 1] - x[i, 1]
+                dz = x[j, 2] - x[i, 2]
+                smax = _worse(smax, math.sqrt(dx * dx + dy * dy + dz * dz) / ring_rest[p])
+        vmax_c[c] = vmax
+        smax_c[c] = smax
+        finite_c[c] = finite
     finite = True
     vmax = 0.0
     smax = 0.0
-    for i in range(x.shape[0]):
-        for c in range(3):
-            if not (math.isfinite(x[i, c]) and math.isfinite(v[i, c])):
-                finite = False
-        if not alive[i]:
-            continue
-        if inv_mass[i] > 0.0:
-            s = math.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2])
-            if s > vmax or not math.isfinite(s):
-                vmax = s if math.isfinite(s) else math.inf
-        for p in range(ring_ptr[i], ring_ptr[i + 1]):
-            j = ring_nbr[p]
-            if not alive[j] or ring_rest[p] <= 0.0:
-                continue
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz) / ring_rest[p]
-            if r > smax or not math.isfinite(r):
-                smax = r if math.isfinite(r) else math.inf
+    for c in range(n_chunks):
+        finite = finite and finite_c[c]
+        vmax = _worse(vmax, vmax_c[c])
+        smax = _worse(smax, smax_c[c])
     return vmax, smax, finite
 
 

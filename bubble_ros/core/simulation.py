@@ -16,8 +16,8 @@ from scipy.spatial import QhullError
 from bubble_ros.core import integrate
 from bubble_ros.core.effects.base import Effect, EffectBase, build_effect
 from bubble_ros.core.errors import FilmError
-from bubble_ros.core.geometry import film_volumes, update_thickness, vertex_normals, voronoi_areas
-from bubble_ros.core.inertia import reload_air_inertia
+from bubble_ros.core.geometry import MeshGeometry, update_thickness
+from bubble_ros.core.inertia import air_loaded_inv_mass, reload_air_inertia
 from bubble_ros.core.model import Control, FilmState, Model, State
 from bubble_ros.core.plausibility import FrameCheck, WandSpeedHistory, check_frame
 from bubble_ros.core.scene import IntegratorKind, Scene
@@ -80,6 +80,8 @@ class Simulation:
         self._last_film_end = -np.inf
         self._boundary_target = np.zeros((0, 3))
         self.effects: list[tuple[str, Effect]] = []
+        self._geometry: MeshGeometry | None = None
+        self._geometry_of: Model | None = None
         self._seated = not scene.tool.seat_on_first_control
         self._spawn_film()
         for name, params in scene.effects.items():
@@ -278,14 +280,19 @@ class Simulation:
         self.state.v[b] = (self._boundary_target - self.state.x[b]) / dt
 
     def _update_geometry(self) -> None:
+        """This frame's Voronoi areas, normals and film volumes (one pass, core.geometry.MeshGeometry), thickness
+        and, with tool.air_mass, the air-loaded inertia."""
         m, s = self.model, self.state
-        s.area = voronoi_areas(s.x, m.triangles, m.vt_ptr, m.vt_tri)
+        geometry = self._geometry
+        if geometry is None or self._geometry_of is not m:          # per-topology corner index and workspace
+            geometry = self._geometry = MeshGeometry(m.triangles, m.vt_ptr, m.vt_tri, m.film_of_vertex, m.n_films)
+            self._geometry_of = m
+        s.area, s.normal, s.film_volume = geometry.compute(s.x)
         update_thickness(s.water, s.area, s.thickness)
         if self.tool.air_mass:      # inertia of water + entrained air for this frame's areas (weight unchanged);
-            # air taken on keeps the momentum (inertia.py): a growing inertia must not add kinetic energy
-            reload_air_inertia(m.mass, m.inv_mass, s.area, s.v, self.tool.air_wavenumber)
-        s.normal = vertex_normals(s.x, m.triangles, m.vt_ptr, m.vt_tri)
-        s.film_volume = film_volumes(s.x, m.triangles, m.film_of_vertex, m.n_films)
+            # air taken on comes in at its film's velocity (inertia.py): no kinetic energy relative to the film
+            reload_air_inertia(m.mass, m.inv_mass, s.area, s.v, self.tool.air_wavenumber,
+                               x=s.x, triangles=m.triangles, vt_ptr=m.vt_ptr, vt_tri=m.vt_tri)
 
     # ------------------------------------------------------------------ topology (the one place)
     def _next_generation(self) -> int:
@@ -403,11 +410,26 @@ class Simulation:
 
     def _pinch_off(self, k: int) -> None:
         """Film k closes into a free bubble (topology.pinch_off); the tool's solution and counters follow."""
-        model, state, index = pinch_off(self.model, self.state, k, self._next_generation(), WATER_DENSITY)
+        model, state, index = pinch_off(self.model, self.state, k, self._next_generation(), WATER_DENSITY,
+                                        stiffness=self.stiffness_rows)
         self.solution.use_for_bubble()
         self.counters["bubbles"] += 1
         self._last_film_end = self.state.time
         self._set(model, state, index)
+
+    def stiffness_rows(self, model: Model, state: State) -> np.ndarray:
+        """Per-particle rows of the per-substep effects' step bounds, summed, with the inertia the substeps will
+        see (the entrained air of tool.air_mass included): which particles set the substeps."""
+        if self.tool.air_mass:
+            model = dataclasses.replace(model, inv_mass=air_loaded_inv_mass(model.mass, model.inv_mass, state.area,
+                                                                            self.tool.air_wavenumber))
+        rows = np.zeros(model.n_particles)
+        for _, effect in self.effects:
+            if effect.per_substep:
+                part = effect.omega_sq_rows(model, state)
+                if part is not None:
+                    rows += part
+        return rows
 
     def _mark_lost_bubbles(self) -> None:
         """A bubble that touches the floor bursts from the contact (a wet bubble pops on a floor) when the scene

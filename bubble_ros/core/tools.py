@@ -631,22 +631,67 @@ def boundary_parameters(wire: np.ndarray, m: int) -> np.ndarray:
 
 def slerp_on_loop(wire: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Points at wire parameters u: slerp of the directions about the loop centroid, radii lerped."""
+    wire = np.ascontiguousarray(wire, dtype=np.float64)
+    u = np.ascontiguousarray(u, dtype=np.float64).reshape(-1)
+    if wire.ndim != 2 or wire.shape[1] != 3 or (wire.shape[0] == 0 and u.shape[0]):
+        raise FilmError(f"slerp_on_loop: the wire must be a non-empty (W, 3) polyline, got {wire.shape}")
+    out = np.empty((u.shape[0], 3))
+    if u.shape[0]:
+        _slerp_on_loop(wire, u, out)
+    return out
+
+
+@njit(cache=True)
+def _slerp_on_loop(wire, u, out):  # pragma: no cover - numba
+    """slerp_on_loop per point, in the operation order of its former numpy form (same bits): centroid c as the
+    row sum / W; a, b the segment ends about c; directions slerped by ω = acos(â·b̂), radii lerped; a
+    straight lerp where sin ω < 1e-6 or an end sits on c."""
     w = wire.shape[0]
-    c = wire.mean(axis=0)
-    s = np.mod(u, 1.0) * w
-    i = np.minimum(np.floor(s).astype(np.int64), w - 1)
-    t = (s - i)[:, None]
-    a, b = wire[i] - c, wire[(i + 1) % w] - c
-    ra, rb = np.linalg.norm(a, axis=1, keepdims=True), np.linalg.norm(b, axis=1, keepdims=True)
-    ok = (ra[:, 0] > 1e-12) & (rb[:, 0] > 1e-12)
-    ua, ub = a / np.where(ok[:, None], ra, 1.0), b / np.where(ok[:, None], rb, 1.0)
-    omega = np.arccos(np.clip(np.sum(ua * ub, axis=1, keepdims=True), -1.0, 1.0))
-    sin_o = np.sin(omega)
-    small = (sin_o[:, 0] < 1e-6) | ~ok
-    sin_safe = np.where(small[:, None], 1.0, sin_o)
-    direction = (np.sin((1.0 - t) * omega) * ua + np.sin(t * omega) * ub) / sin_safe
-    slerped = c + direction * ((1.0 - t) * ra + t * rb)
-    return np.where(small[:, None], c + (1.0 - t) * a + t * b, slerped)
+    c0 = wire[0, 0]
+    c1 = wire[0, 1]
+    c2 = wire[0, 2]
+    for k in range(1, w):
+        c0 += wire[k, 0]
+        c1 += wire[k, 1]
+        c2 += wire[k, 2]
+    c0 /= w
+    c1 /= w
+    c2 /= w
+    for q in range(u.shape[0]):
+        s = (u[q] % 1.0) * w
+        i = min(int(math.floor(s)), w - 1)
+        t = s - i
+        j = (i + 1) % w
+        a0 = wire[i, 0] - c0
+        a1 = wire[i, 1] - c1
+        a2 = wire[i, 2] - c2
+        b0 = wire[j, 0] - c0
+        b1 = wire[j, 1] - c1
+        b2 = wire[j, 2] - c2
+        ra = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        rb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+        ok = ra > 1e-12 and rb > 1e-12
+        da = ra if ok else 1.0
+        db = rb if ok else 1.0
+        ua0 = a0 / da
+        ua1 = a1 / da
+        ua2 = a2 / da
+        ub0 = b0 / db
+        ub1 = b1 / db
+        ub2 = b2 / db
+        omega = math.acos(min(max(ua0 * ub0 + ua1 * ub1 + ua2 * ub2, -1.0), 1.0))
+        sin_o = math.sin(omega)
+        if sin_o < 1e-6 or not ok:
+            out[q, 0] = c0 + (1.0 - t) * a0 + t * b0
+            out[q, 1] = c1 + (1.0 - t) * a1 + t * b1
+            out[q, 2] = c2 + (1.0 - t) * a2 + t * b2
+        else:
+            wa = math.sin((1.0 - t) * omega)
+            wb = math.sin(t * omega)
+            r = (1.0 - t) * ra + t * rb
+            out[q, 0] = c0 + (wa * ua0 + wb * ub0) / sin_o * r
+            out[q, 1] = c1 + (wa * ua1 + wb * ub1) / sin_o * r
+            out[q, 2] = c2 + (wa * ua2 + wb * ub2) / sin_o * r
 
 
 @njit(cache=True)

@@ -7,6 +7,7 @@ Every function returns a new Model (generation bumped by the caller's argument) 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -182,22 +183,19 @@ def compact(model: Model, state: State, generation: int,
 
 SLIVER_AREA = 0.25     # a fresh bubble's vertex with less Voronoi area than this × the film's median merges
 MERGE_PASSES = 3       # rounds of that merging (a pass skips the rings of the vertices it merged)
+STIFF_OUTLIER = 1.6    # ... and, once its seam is filled, one whose step-bound row exceeds this × the median
+STIFF_PASSES = 6       # rounds of that (a merge can leave a neighbour the next outlier)
+Stiffness = Callable[[Model, State], np.ndarray]     # per-vertex rows of the step bound (Simulation: the springs')
 
 
-def small_vertex_merges(model: Model, x: np.ndarray, area: np.ndarray, film: int,
-                        fraction: float = SLIVER_AREA) -> np.ndarray:
-    """remap for `compact` merging each vertex of `film` whose Voronoi area is below `fraction` × the film's
-    median into its nearest neighbour: the zipped seam's ends and slivers, light (little entrained air) and
-    thick (E grows with thickness) particles whose ω² was 7–60× the film's median and set the whole frame's
-    substeps. No vertex both merges and receives in one pass. Identity where nothing merges."""
+def nearest_merges(model: Model, x: np.ndarray, candidates: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """remap for `compact` merging each candidate vertex (ascending `order`) into its nearest neighbour. No vertex
+    both merges and receives in one pass, and a merged vertex's ring waits for the next pass. Identity where
+    nothing merges."""
     n = model.n_particles
     remap = np.arange(n)
-    mine = model.film_of_vertex == film
-    if not mine.any():
-        return remap
-    small = np.flatnonzero(mine & (area < fraction * float(np.median(area[mine]))))
     busy = np.zeros(n, bool)
-    for i in small[np.argsort(area[small], kind="stable")]:
+    for i in candidates[np.argsort(order[candidates], kind="stable")]:
         ring = model.ring_nbr[model.ring_ptr[i]:model.ring_ptr[i + 1]]
         if busy[i] or ring.shape[0] == 0:
             continue
@@ -207,12 +205,58 @@ def small_vertex_merges(model: Model, x: np.ndarray, area: np.ndarray, film: int
     return remap
 
 
-def pinch_off(model: Model, state: State, k: int, generation: int,
-              water_density: float) -> tuple[Model, State, np.ndarray]:
+def small_vertex_merges(model: Model, x: np.ndarray, area: np.ndarray, film: int,
+                        fraction: float = SLIVER_AREA) -> np.ndarray:
+    """remap for `compact` merging each vertex of `film` whose Voronoi area is below `fraction` × the film's
+    median into its nearest neighbour: the zipped seam's ends and slivers, light (little entrained air) and
+    thick (E grows with thickness) particles whose ω² was 7–60× the film's median and set the whole frame's
+    substeps. No vertex both merges and receives in one pass. Identity where nothing merges."""
+    mine = model.film_of_vertex == film
+    if not mine.any():
+        return np.arange(model.n_particles)
+    small = np.flatnonzero(mine & (area < fraction * float(np.median(area[mine]))))
+    return nearest_merges(model, x, small, area)
+
+
+def stiff_vertex_merges(model: Model, state: State, film: int, stiffness: Stiffness,
+                        outlier: float = STIFF_OUTLIER) -> np.ndarray:
+    """remap for `compact` merging each free vertex of `film` whose step-bound row (stiffness(model, state), e.g.
+    E_i/m_i × its ring) exceeds `outlier` × the film's median into its nearest neighbour, stiffest first. After the
+    seam is filled, a few thick, small seam vertices (valence 3–5, 0.3–0.7 × the median area, 3–9 × the median
+    thickness) had 3–4 × the median row: they alone set every later frame of the bubble at 1.7 × the substeps."""
+    mine = (model.film_of_vertex == film) & (model.inv_mass > 0.0)
+    if not mine.any():
+        return np.arange(model.n_particles)
+    rows = stiffness(model, state)
+    stiff = np.flatnonzero(mine & (rows > outlier * float(np.median(rows[mine]))))
+    return nearest_merges(model, state.x, stiff, -rows)
+
+
+def _merge_into(model: Model, state: State, generation: int, merges: np.ndarray, index: np.ndarray,
+                film_vertex: int) -> tuple[Model, State, np.ndarray, int]:
+    """compact with `merges`; the receivers' springs get rest = their length (no force from the merge); the
+    old→new `index` follows, and so does the film of old vertex `film_vertex` (returned as the new film index)."""
+    receivers = np.zeros(model.n_particles, bool)
+    moved = merges != np.arange(model.n_particles)
+    receivers[merges[moved]] = True
+    new_model, new_state, step = compact(model, state, generation, remap=merges)
+    got = np.zeros(new_model.n_particles, bool)
+    got[step[receivers]] = True
+    touch = got[new_model.spring_i] | got[new_model.spring_j]
+    x = new_state.x
+    new_model.rest_length[touch] = np.linalg.norm(x[new_model.spring_j[touch]] - x[new_model.spring_i[touch]], axis=1)
+    new_model.ring_rest[:] = new_model.rest_length[new_model.ring_spring]
+    index = np.where(index >= 0, step[np.maximum(index, 0)], -1)
+    return new_model, new_state, index, int(new_model.film_of_vertex[step[merges[film_vertex]]])
+
+
+def pinch_off(model: Model, state: State, k: int, generation: int, water_density: float,
+              stiffness: Stiffness | None = None) -> tuple[Model, State, np.ndarray]:
     """Zip film k's boundary (vertex j with 2M-j) into a seam: the film becomes a closed, free BUBBLE with
     outward normals and its enclosed volume as film_volume0; the zipped band is topped up to the thickness the
     seam had on the wire (fill_seam). Its vertices with slivers of area merge into a neighbour first
-    (small_vertex_merges). Returns the new Model, State and the old→new index, as compact."""
+    (small_vertex_merges), and once the seam is filled, those whose `stiffness` row is an outlier
+    (stiff_vertex_merges; None: not done). Returns the new Model, State and the old→new index, as compact."""
     b = model.boundary
     n_b = b.shape[0]
     half = n_b // 2
@@ -272,6 +316,15 @@ def pinch_off(model: Model, state: State, k: int, generation: int,
     np.maximum.at(before, index[index >= 0], seam_thickness[index >= 0])
     band_idx = np.flatnonzero(band)
     fill_seam(new_model, new_state, band_idx, before[band_idx], water_density)
+    for _ in range(STIFF_PASSES if stiffness is not None else 0):   # the filled seam's stiff outliers
+        merges = stiff_vertex_merges(new_model, new_state, k, stiffness)   # type: ignore[arg-type]
+        if np.array_equal(merges, np.arange(new_model.n_particles)):
+            break
+        anchor = int(np.flatnonzero(new_model.film_of_vertex == k)[0])
+        new_model, new_state, index, k = _merge_into(new_model, new_state, generation, merges, index, anchor)
+        new_state.area = voronoi_areas(new_state.x, new_model.triangles, new_model.vt_ptr, new_model.vt_tri)
+        update_thickness(new_state.water, new_state.area, new_state.thickness)
+        vol = abs(film_volumes(new_state.x, new_model.triangles, new_model.film_of_vertex, new_model.n_films)[k])
     new_state.film_state[k] = FilmState.BUBBLE
     new_state.film_volume0[k] = vol
     return new_model, new_state, index

@@ -134,6 +134,11 @@ class SimulatorNode(Node):
         particles = self.driver.simulation.snapshot().positions.shape[0]
         self.get_logger().info(f"scene '{self.scene_name}' ready: {particles} particles")
 
+    @property
+    def busy_s(self) -> float:
+        """Wall seconds spent handling wand messages (stepping the film), all told."""
+        return self._busy_s
+
     def on_wands(self, msg: WandPair, info: dict | None) -> None:
         """One wand message (the newest unless lossless). `info` is rclpy's MessageInfo (a required second
         argument makes rclpy pass it), for skip counting; None when called directly."""

@@ -6,7 +6,7 @@ description: 'Straight strokes with few redirections: the bubble grows straight 
   1: 9452 particles).'
 physics: {w_e: 0.03}   # shared constants (g, floor_z, gamma, h_wire, w_e; defaults: core/params.py Physics)
 tool: {kind: two_wand, particles: 9452, wire_top_length: 0.8,
-  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0}
+  refill_z: 0.6, refill_hold_s: 0.5, refill_after_absent_s: 5.0, air_mass: true}   # air inertia: core/inertia.py
 input: {source: straight, seed: 0, duration_s: 12.0}
 frame_dt: 0.02
 integrator: {method: semi_implicit, safety: 0.85, max_substeps: 4096}   # Gershgorin bound + plausibility guard: docs/integration.md

@@ -16,7 +16,7 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.model import Control, FilmState, Model, State
@@ -59,22 +59,47 @@ def wand_gate(control: Control) -> tuple[np.ndarray, np.ndarray, float]:
     return vl, vr, max(cos_theta, 0.0)
 
 
+@njit(cache=True, inline="always")
+def _eq5_air(x, i, left, right, vl, vr, scale, cap):  # pragma: no cover - numba
+    """scale · (v_L/(|x_i − L| + 1) + v_R/(|x_i − R| + 1)) at particle i, its magnitude capped at `cap` (m/s)."""
+    dl = math.sqrt((x[i, 0] - left[0]) ** 2 + (x[i, 1] - left[1]) ** 2 + (x[i, 2] - left[2]) ** 2)
+    dr = math.sqrt((x[i, 0] - right[0]) ** 2 + (x[i, 1] - right[1]) ** 2 + (x[i, 2] - right[2]) ** 2)
+    wl = scale / (dl + 1.0)
+    wr = scale / (dr + 1.0)
+    ax = wl * vl[0] + wr * vr[0]
+    ay = wl * vl[1] + wr * vr[1]
+    az = wl * vl[2] + wr * vr[2]
+    speed = math.sqrt(ax ** 2 + ay ** 2 + az ** 2)
+    if speed > cap:
+        s = cap / speed
+        ax *= s
+        ay *= s
+        az *= s
+    return ax, ay, az
+
+
 @njit(cache=True)
-def inflow_air(x, indices, left, right, vl, vr, scale, cap, out):
+def inflow_air(x, indices, left, right, vl, vr, scale, cap, out):  # pragma: no cover - numba
     """out_k = scale · (v_L/(|x_i − L| + 1) + v_R/(|x_i − R| + 1)) for i = indices[k] (Eq. 5 with
     scale = −V_wm·max(cos θ,0)), its magnitude capped at `cap` (m/s)."""
     for k in range(indices.shape[0]):
-        i = indices[k]
-        dl = math.sqrt((x[i, 0] - left[0]) ** 2 + (x[i, 1] - left[1]) ** 2 + (x[i, 2] - left[2]) ** 2)
-        dr = math.sqrt((x[i, 0] - right[0]) ** 2 + (x[i, 1] - right[1]) ** 2 + (x[i, 2] - right[2]) ** 2)
-        wl = scale / (dl + 1.0)
-        wr = scale / (dr + 1.0)
-        for d in range(3):
-            out[k, d] = wl * vl[d] + wr * vr[d]
-        speed = math.sqrt(out[k, 0] ** 2 + out[k, 1] ** 2 + out[k, 2] ** 2)
-        if speed > cap:
-            for d in range(3):
-                out[k, d] *= cap / speed
+        out[k, 0], out[k, 1], out[k, 2] = _eq5_air(x, indices[k], left, right, vl, vr, scale, cap)
+
+
+@njit(cache=True, parallel=True)
+def add_inflow_air(x, target, film_of_vertex, attached, alive, left, right, vl, vr, scale, cap, air,
+                   air_velocity):  # pragma: no cover - numba
+    """air_i = the capped Eq. 5 air at every particle; air_velocity_i += air_i where target_i, alive_i and
+    attached[film of i]. One write per particle (a prange gather: the same bits on any thread count)."""
+    for i in prange(x.shape[0]):
+        ax, ay, az = _eq5_air(x, i, left, right, vl, vr, scale, cap)
+        air[i, 0] = ax
+        air[i, 1] = ay
+        air[i, 2] = az
+        if target[i] and alive[i] and attached[film_of_vertex[i]]:
+            air_velocity[i, 0] += ax
+            air_velocity[i, 1] += ay
+            air_velocity[i, 2] += az
 
 
 def end_particles(model: Model) -> np.ndarray:
@@ -98,7 +123,6 @@ class AirInflowEffect(EffectBase):
 
     def rebuild(self, model: Model) -> None:
         n = model.n_particles
-        self._all = np.arange(n, dtype=np.int64)
         self.air = np.zeros((n, 3))                  # last Eq. 5 air per particle, m/s (diagnostics)
         target = end_particles(model) if self.params.target is InflowTarget.END_PARTICLES else model.inv_mass > 0.0
         self._target = target
@@ -112,11 +136,9 @@ class AirInflowEffect(EffectBase):
             self.air[:] = 0.0
             return
         cap = max(float(np.linalg.norm(vl)), float(np.linalg.norm(vr)))
-        inflow_air(state.x, self._all, np.asarray(control.left, dtype=np.float64),
-                   np.asarray(control.right, dtype=np.float64), vl, vr, -p.gain * p.v_wm(self.h_wire) * gate, cap,
-                   self.air)
-        mask = self._target & attached[model.film_of_vertex] & state.alive
-        state.air_velocity[mask] += self.air[mask]
+        add_inflow_air(state.x, self._target, model.film_of_vertex, attached, state.alive,
+                       np.asarray(control.left, dtype=np.float64), np.asarray(control.right, dtype=np.float64), vl,
+                       vr, -p.gain * p.v_wm(self.h_wire) * gate, cap, self.air, state.air_velocity)
 
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
         """No force: air_drag turns the air velocity into the film's motion."""

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from bubble_ros.core.effects.air_inflow import inflow_air, wand_gate
 from bubble_ros.core.effects.base import EffectBase
@@ -43,45 +43,62 @@ class Params:
         return math.exp(-dt / self.decay_time)
 
 
-@njit(cache=True)
-def transfer_air(x, air, ring_ptr, ring_nbr, alive, lambda_air, decay, out):
+@njit(cache=True, inline="always")
+def _gathered_air(x, air, ring_ptr, ring_nbr, alive, lambda_air, decay, j):  # pragma: no cover - numba
+    """decay · Σ_i a_dir(i→j) air_i / Σ a_dir over j's live neighbours with a_dir > λ_air; 0 if none (Eq. 7–8)."""
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    wsum = 0.0
+    if alive[j]:
+        for k in range(ring_ptr[j], ring_ptr[j + 1]):
+            i = ring_nbr[k]
+            if not alive[i]:
+                continue
+            ax = air[i, 0]
+            ay = air[i, 1]
+            az = air[i, 2]
+            an = math.sqrt(ax * ax + ay * ay + az * az)
+            if an == 0.0:
+                continue
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if dn == 0.0:
+                continue
+            a_dir = (dx * ax + dy * ay + dz * az) / (dn * an)
+            if a_dir > lambda_air:
+                sx += a_dir * ax
+                sy += a_dir * ay
+                sz += a_dir * az
+                wsum += a_dir
+    if wsum > 0.0:
+        return decay * (sx / wsum), decay * (sy / wsum), decay * (sz / wsum)
+    return 0.0, 0.0, 0.0
+
+
+@njit(cache=True, parallel=True)
+def transfer_air(x, air, ring_ptr, ring_nbr, alive, lambda_air, decay, out):  # pragma: no cover - numba
     """out_j = decay · Σ_i a_dir(i→j) air_i / Σ a_dir over live neighbours with a_dir > λ_air (Eq. 7–8 gather)."""
-    for j in range(x.shape[0]):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        wsum = 0.0
-        if alive[j]:
-            for k in range(ring_ptr[j], ring_ptr[j + 1]):
-                i = ring_nbr[k]
-                if not alive[i]:
-                    continue
-                ax = air[i, 0]
-                ay = air[i, 1]
-                az = air[i, 2]
-                an = math.sqrt(ax * ax + ay * ay + az * az)
-                if an == 0.0:
-                    continue
-                dx = x[j, 0] - x[i, 0]
-                dy = x[j, 1] - x[i, 1]
-                dz = x[j, 2] - x[i, 2]
-                dn = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if dn == 0.0:
-                    continue
-                a_dir = (dx * ax + dy * ay + dz * az) / (dn * an)
-                if a_dir > lambda_air:
-                    sx += a_dir * ax
-                    sy += a_dir * ay
-                    sz += a_dir * az
-                    wsum += a_dir
-        if wsum > 0.0:
-            out[j, 0] = decay * (sx / wsum)
-            out[j, 1] = decay * (sy / wsum)
-            out[j, 2] = decay * (sz / wsum)
-        else:
-            out[j, 0] = 0.0
-            out[j, 1] = 0.0
-            out[j, 2] = 0.0
+    for j in prange(x.shape[0]):
+        out[j, 0], out[j, 1], out[j, 2] = _gathered_air(x, air, ring_ptr, ring_nbr, alive, lambda_air, decay, j)
+
+
+@njit(cache=True, parallel=True)
+def transfer_and_add_air(x, air, ring_ptr, ring_nbr, alive, lambda_air, decay, gain, feels, film_of_vertex, attached,
+                         out, air_velocity):  # pragma: no cover - numba
+    """transfer_air into `out`, and air_velocity_j += gain · out_j where feels_j, alive_j and attached[film of j]
+    (Eq. 9, first term), in one prange gather: one write per particle, the same bits on any thread count."""
+    for j in prange(x.shape[0]):
+        ax, ay, az = _gathered_air(x, air, ring_ptr, ring_nbr, alive, lambda_air, decay, j)
+        out[j, 0] = ax
+        out[j, 1] = ay
+        out[j, 2] = az
+        if feels[j] and alive[j] and attached[film_of_vertex[j]]:
+            air_velocity[j, 0] += gain * ax
+            air_velocity[j, 1] += gain * ay
+            air_velocity[j, 2] += gain * az
 
 
 class AirTransferEffect(EffectBase):
@@ -104,6 +121,19 @@ class AirTransferEffect(EffectBase):
 
     def propagate(self, model: Model, state: State, control: Control, dt: float) -> None:
         """One Algorithm 2 pass: seed the end particles from Eq. 5, then gather one ring (state.air in place)."""
+        self._pass(model, state, control, dt, 0.0, np.zeros(model.n_films, dtype=np.bool_))
+
+    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
+        """Propagate once, adding gain · air to the air velocity of free particles of attached films."""
+        attached = state.film_state == np.uint8(FilmState.ATTACHED)
+        if self.params.gain == 0.0:
+            attached[:] = False
+        self._pass(model, state, control, dt, self.params.gain, attached)
+
+    def _pass(self, model: Model, state: State, control: Control, dt: float, gain: float,
+              attached: np.ndarray) -> None:
+        """Seed the end particles from Eq. 5, gather one ring into state.air and add gain · air to the air
+        velocity of the free live particles of the `attached` films."""
         p = self.params
         vl, vr, gate = wand_gate(control)
         if self._ends.shape[0] and gate > 0.0 and (vl.any() or vr.any()):
@@ -112,19 +142,10 @@ class AirTransferEffect(EffectBase):
                        np.asarray(control.right, dtype=np.float64), vl, vr, -self.h_wire * p.area_wm * gate, cap,
                        self._seed)
             state.air[self._ends] = self._seed
-        transfer_air(state.x, state.air, model.ring_ptr, model.ring_nbr, state.alive, p.lambda_air, p.decay(dt),
-                     self._next)
+        transfer_and_add_air(state.x, state.air, model.ring_ptr, model.ring_nbr, state.alive, p.lambda_air,
+                             p.decay(dt), gain, self._free, model.film_of_vertex, attached, self._next,
+                             state.air_velocity)
         state.air[:] = self._next
-
-    def frame(self, model: Model, state: State, control: Control, forces: np.ndarray, dt: float) -> None:
-        """Propagate once, then add gain · air to the air velocity of free particles of attached films."""
-        self.propagate(model, state, control, dt)
-        if self.params.gain == 0.0:
-            return
-        attached = state.film_state == np.uint8(FilmState.ATTACHED)
-        mask = self._free & attached[model.film_of_vertex] & state.alive
-        if mask.any():
-            state.air_velocity[mask] += self.params.gain * state.air[mask]
 
     def apply(self, model: Model, state: State, control: Control, forces: np.ndarray, h: float) -> None:
         """No force: air_drag turns the air velocity into the film's motion."""

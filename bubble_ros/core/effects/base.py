@@ -16,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from bubble_ros.core.integrate import SpringJacobian
+from bubble_ros.core.integrate import SpringJacobian, SubstepRun
 from bubble_ros.core.model import Control, Model, Relaxation, State
 from bubble_ros.core.params import Physics
 
@@ -63,6 +63,11 @@ class Effect(Protocol):
     def relaxation(self) -> Relaxation | None:
         """The exact velocity relaxation this frame asks the integrator for (air drag), or None."""
 
+    def run_substeps(self, model: Model, state: State, run: SubstepRun) -> bool:
+        """Run all of the frame's semi-implicit substeps itself (its force + run.frame_forces, the relaxation, the
+        glide) when it is the only per-substep effect, with the same bits as advance_frame's loop; False: not
+        offered, advance_frame loops over `apply`."""
+
     def idle(self, state: State, dt: float) -> None:
         """Advance what lives on without film particles (droplets) over dt; called instead of `frame`."""
 
@@ -74,6 +79,14 @@ class Effect(Protocol):
 
     def damping_rate(self, model: Model, state: State) -> float:
         """Largest linear damping rate c (1/s) this effect adds, for h^2 w^2 + 2 h c < 4."""
+
+    def film_bounds(self, model: Model, state: State) -> tuple[np.ndarray, np.ndarray] | None:
+        """(ω², damping rate) per film of this effect alone, when it couples no two films, so each film can take
+        its own substeps (`run_substeps` parts); None: one bound for all films."""
+
+    def omega_sq_rows(self, model: Model, state: State) -> np.ndarray | None:
+        """Per-particle rows of this effect's step bound (rad^2/s^2) for this model and state, to find the
+        particles that set it (pinch-off merges the outliers); None: no per-particle rows."""
 
 
 class EffectBase:
@@ -103,6 +116,9 @@ class EffectBase:
     def relaxation(self) -> Relaxation | None:
         return None
 
+    def run_substeps(self, model: Model, state: State, run: SubstepRun) -> bool:
+        return False
+
     def idle(self, state: State, dt: float) -> None:
         """Nothing outlives the film."""
 
@@ -114,6 +130,12 @@ class EffectBase:
 
     def damping_rate(self, model: Model, state: State) -> float:
         return 0.0
+
+    def film_bounds(self, model: Model, state: State) -> tuple[np.ndarray, np.ndarray] | None:
+        return None
+
+    def omega_sq_rows(self, model: Model, state: State) -> np.ndarray | None:
+        return None
 
 
 def effect_module(name: str) -> Any:

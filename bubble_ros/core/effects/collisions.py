@@ -7,18 +7,22 @@ pairs of non-neighbours whose predicted paths come within reach = contact distan
 Verlet list over swept paths, per particle, sorted by j). Particles that move together (the film riding the
 stroke) stay out of each other's list however fast they go, so the list is as short as a static one. A
 uniform-grid spatial hash (Teschner et al. 2003) of the mid-frame positions, filled by a serial counting
-sort, finds the pairs in one pass; no tree, fixed order, bitwise deterministic for any thread count.
+sort, finds the pairs: each sorted particle gathers its own partners from the half shell of cells above it
+(its mesh neighbours masked out, a bucket skipped when its box is out of reach, the 14 buckets looked up once
+per cell) into its own row, in parallel over particles from PARALLEL_MIN on; the rows are then read in order.
+No tree, no scattered writes, bitwise deterministic for any thread count.
 
 Narrow phase, every substep (`apply`): one pass over the particles measures the deviations e_i = x_i − x̂_i
 from the prediction and does the obstacle contacts. An unlisted pair came no closer than reach along the
 prediction, so it can touch only if |e_i − e_j| > skin; when the deviations' spread (bounding-box diagonal,
 then the diameter about its centre) could exceed the skin the list is rebuilt on the spot, so no contact is
-ever missed. The listed pairs closer than the contact distance push (each particle gathers its own). The
-penalty acts along the contact normal only, with normal damping, so colliding particles slip tangentially
-(as the paper's collision forces). An approach speed above λ_col (m/s; the paper's 1.5–2.0) sets
-`state.burst_request[i]`, which the bursting effect reads each frame. Wand tips collide only with bubbles
-(an attached film hangs from them). Without a `frame` call (standalone use) the first apply builds a static
-list (T = 0: a plain Verlet list).
+ever missed (the pass can split the particles among the threads, SCAN_PARALLEL_MIN; its min/max reductions
+are exact, so any thread count decides alike). The listed pairs closer than the contact distance push (each
+particle gathers its own). The penalty acts along the contact normal only, with normal damping, so colliding
+particles slip tangentially (as the paper's collision forces). An approach speed above λ_col (m/s; the
+paper's 1.5–2.0) sets `state.burst_request[i]`, which the bursting effect reads each frame. Wand tips collide
+only with bubbles (an attached film hangs from them). Without a `frame` call (standalone use) the first apply
+builds a static list (T = 0: a plain Verlet list).
 """
 from __future__ import annotations
 
@@ -28,8 +32,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.model import Control, FilmState, Model, State
@@ -42,6 +47,13 @@ SPEED_LIMIT = 100.0      # m/s: a faster particle (no film moves so) is predicte
 BUBBLE = np.uint8(FilmState.BUBBLE)
 SLACK = 1.0 + 1e-9       # relative slack of the broad-phase rejections (rounding never drops a pair)
 CELL_LIMIT = 2.0 ** 30   # grid coordinates are clamped here (absurd positions hash, never overflow int32)
+HALF_SHELL = 14          # a cell and the 13 of its 26 neighbours above it: each unordered pair of cells once
+BLOCK = 32               # sorted particles the candidate search filters per branch-free block
+CHUNKS_PER_THREAD = 4    # the candidate search's ranges of sorted particles per thread (scratch, not results)
+ROW_WIDTH = 8            # partners a particle's row holds at first (grown when one overflows)
+PARALLEL_MIN = 4096      # fewer particles: the candidate search runs serially (a thread team costs more)
+SCAN_PARALLEL_MIN = 1 << 62  # the same for the per-substep scan: off (its fork-join every substep costs a
+                             # scheduler slice whenever another process holds a core; 4096 turns it on)
 
 
 @dataclass(frozen=True)
@@ -99,24 +111,30 @@ def predict(x, v, alive, window, sweep_cap, speed_limit, x_build, v_build, rho, 
     A pair's paths then come within reach only if their mid-window positions are within reach plus both
     half-sweeps; reach plus twice the largest is the grid's cell size."""
     n = x.shape[0]
-    lo = np.full(3, np.inf)
-    hi = np.full(3, -np.inf)
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
     for i in range(n):
-        listed[i] = alive[i] and math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
-        if listed[i]:
-            for k in range(3):
-                u = _predicted_velocity(v, i, k, speed_limit)
-                lo[k] = min(lo[k], u)
-                hi[k] = max(hi[k], u)
-    w = np.zeros(3)
-    if lo[0] <= hi[0]:
-        for k in range(3):
-            w[k] = 0.5 * (lo[k] + hi[k])
+        ok = alive[i] and math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])
+        listed[i] = ok
+        u0 = _predicted_velocity(v, i, 0, speed_limit)
+        u1 = _predicted_velocity(v, i, 1, speed_limit)
+        u2 = _predicted_velocity(v, i, 2, speed_limit)
+        lo0 = min(lo0, u0 if ok else np.inf)
+        lo1 = min(lo1, u1 if ok else np.inf)
+        lo2 = min(lo2, u2 if ok else np.inf)
+        hi0 = max(hi0, u0 if ok else -np.inf)
+        hi1 = max(hi1, u1 if ok else -np.inf)
+        hi2 = max(hi2, u2 if ok else -np.inf)
+    w0 = w1 = w2 = 0.0
+    if lo0 <= hi0:
+        w0 = 0.5 * (lo0 + hi0)
+        w1 = 0.5 * (lo1 + hi1)
+        w2 = 0.5 * (lo2 + hi2)
     rho_max = 0.0
     for i in range(n):
-        dx = _predicted_velocity(v, i, 0, speed_limit) - w[0]
-        dy = _predicted_velocity(v, i, 1, speed_limit) - w[1]
-        dz = _predicted_velocity(v, i, 2, speed_limit) - w[2]
+        dx = _predicted_velocity(v, i, 0, speed_limit) - w0
+        dy = _predicted_velocity(v, i, 1, speed_limit) - w1
+        dz = _predicted_velocity(v, i, 2, speed_limit) - w2
         for k in range(3):
             x_build[i, k] = x[i, k]
         r = 0.5 * window * math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -127,9 +145,9 @@ def predict(x, v, alive, window, sweep_cap, speed_limit, x_build, v_build, rho, 
         if r > sweep_cap:
             scale = sweep_cap / r
             r = sweep_cap
-        v_build[i, 0] = w[0] + scale * dx
-        v_build[i, 1] = w[1] + scale * dy
-        v_build[i, 2] = w[2] + scale * dz
+        v_build[i, 0] = w0 + scale * dx
+        v_build[i, 1] = w1 + scale * dy
+        v_build[i, 2] = w2 + scale * dz
         rho[i] = r
         rho_max = max(rho_max, r)
     return rho_max
@@ -141,28 +159,32 @@ def _cell(p, cell):
     return int(math.floor(min(max(p / cell, -CELL_LIMIT), CELL_LIMIT)))
 
 
+@njit(cache=True, inline="always")
+def _bucket(cx, cy, cz, table_size):
+    """Hash bucket of grid cell (cx, cy, cz)."""
+    return ((cx * P1) ^ (cy * P2) ^ (cz * P3)) & (table_size - 1)
+
+
 @njit(cache=True)
-def build_hash(x_build, v_build, rho, listed, half_window, cell, table_size, bucket_start, s_idx, s_pos, s_x, s_v,
-               s_mid, s_rho, s_cell):
+def build_hash(x_build, v_build, rho, listed, half_window, cell, table_size, bucket, cells, bucket_start,
+               bucket_cell, bucket_mixed, bucket_box, s_idx, s_pos, s_mid, s_cell):
     """Counting sort of the listed particles into hash buckets of the grid cell of their mid-window position
-    (serial, stable, deterministic); the sorted copies s_* make each bucket one contiguous run, s_pos[i] is
-    particle i's place in them (-1: not listed). Returns M, the number sorted."""
+    (serial, stable, deterministic); the sorted copies s_* make each bucket one contiguous run (s_mid:
+    mid-window position and half-sweep), s_pos[i] is particle i's place in them (-1: not listed);
+    bucket_cell/bucket_mixed: a bucket's cell, or that it holds several; bucket_box: the bounding box of its
+    mid-window positions (lo, hi) and its largest half-sweep. Returns M, the number sorted."""
     n = x_build.shape[0]
-    bucket = np.empty(n, dtype=np.int64)
-    cells = np.empty((n, 3), dtype=np.int64)
-    mid = np.empty((n, 3))
-    bucket_start[:] = 0
     for i in range(n):
         s_pos[i] = -1
-        if not listed[i]:
-            bucket[i] = -1
-            continue
-        for k in range(3):
-            mid[i, k] = x_build[i, k] + half_window * v_build[i, k]
-            cells[i, k] = _cell(mid[i, k], cell)
-        b = ((cells[i, 0] * P1) ^ (cells[i, 1] * P2) ^ (cells[i, 2] * P3)) & (table_size - 1)
-        bucket[i] = b
-        bucket_start[b + 1] += 1
+        bucket[i] = -1
+        if listed[i]:
+            for k in range(3):
+                cells[i, k] = _cell(x_build[i, k] + half_window * v_build[i, k], cell)
+            bucket[i] = _bucket(cells[i, 0], cells[i, 1], cells[i, 2], table_size)
+    bucket_start[:] = 0
+    for i in range(n):
+        if bucket[i] >= 0:
+            bucket_start[bucket[i] + 1] += 1
     for b in range(table_size):
         bucket_start[b + 1] += bucket_start[b]
     fill = bucket_start[:-1].copy()
@@ -173,30 +195,40 @@ def build_hash(x_build, v_build, rho, listed, half_window, cell, table_size, buc
             fill[b] += 1
             s_idx[a] = i
             s_pos[i] = a
-            s_rho[a] = rho[i]
-            for k in range(3):
-                s_x[a, k] = x_build[i, k]
-                s_v[a, k] = v_build[i, k]
-                s_mid[a, k] = mid[i, k]
+            s_mid[a, 3] = rho[i]
+            for k in range(3):                   # (the mid-window position again: not stored per particle)
+                s_mid[a, k] = x_build[i, k] + half_window * v_build[i, k]
                 s_cell[a, k] = cells[i, k]
+    for b in range(table_size):                  # per bucket, over its run: its cell(s), box and sweep
+        a0 = bucket_start[b]
+        a1 = bucket_start[b + 1]
+        if a1 == a0:
+            continue
+        mixed = False
+        for k in range(3):
+            bucket_cell[b, k] = s_cell[a0, k]
+            bucket_box[b, k] = s_mid[a0, k]
+            bucket_box[b, k + 3] = s_mid[a0, k]
+        bucket_box[b, 6] = s_mid[a0, 3]
+        for a in range(a0 + 1, a1):
+            for k in range(3):
+                bucket_box[b, k] = min(bucket_box[b, k], s_mid[a, k])
+                bucket_box[b, k + 3] = max(bucket_box[b, k + 3], s_mid[a, k])
+                mixed = mixed or s_cell[a, k] != s_cell[a0, k]
+            bucket_box[b, 6] = max(bucket_box[b, 6], s_mid[a, 3])
+        bucket_mixed[b] = mixed
     return bucket_start[table_size]
 
 
 @njit(cache=True, inline="always")
-def _swept_close(s_x, s_v, s_mid, s_rho, a, b, window, reach):
-    """Whether the predicted paths of sorted particles a and b come within reach over [0, window]."""
-    mx = s_mid[a, 0] - s_mid[b, 0]               # cheap reject: mid-window distance beyond reach + half-sweeps
-    my = s_mid[a, 1] - s_mid[b, 1]
-    mz = s_mid[a, 2] - s_mid[b, 2]
-    bound = (reach + s_rho[a] + s_rho[b]) * SLACK
-    if mx * mx + my * my + mz * mz >= bound * bound:
-        return False
-    rx = s_x[a, 0] - s_x[b, 0]
-    ry = s_x[a, 1] - s_x[b, 1]
-    rz = s_x[a, 2] - s_x[b, 2]
-    ux = s_v[a, 0] - s_v[b, 0]
-    uy = s_v[a, 1] - s_v[b, 1]
-    uz = s_v[a, 2] - s_v[b, 2]
+def _paths_close(x_build, v_build, i, j, window, reach):
+    """Whether the predicted paths of particles i and j come within reach over [0, window]."""
+    rx = x_build[i, 0] - x_build[j, 0]
+    ry = x_build[i, 1] - x_build[j, 1]
+    rz = x_build[i, 2] - x_build[j, 2]
+    ux = v_build[i, 0] - v_build[j, 0]
+    uy = v_build[i, 1] - v_build[j, 1]
+    uz = v_build[i, 2] - v_build[j, 2]
     if rx * rx + ry * ry + rz * rz < reach * reach:          # already within reach at the start
         return True
     uu = ux * ux + uy * uy + uz * uz
@@ -209,57 +241,133 @@ def _swept_close(s_x, s_v, s_mid, s_rho, a, b, window, reach):
     return dx * dx + dy * dy + dz * dz < reach * reach
 
 
+@njit(cache=True, inline="always")
+def _shell_ranges(c0, c1, c2, bucket_start, bucket_cell, bucket_mixed, bucket_box, table_size, ranges, boxes):
+    """For the cell (c0, c1, c2): per half-shell offset q (0 = the cell itself, then the 13 above) the sorted
+    range of its bucket, whether the bucket is mixed (an unmixed bucket of another cell: empty range) and its
+    box and largest half-sweep."""
+    for q in range(HALF_SHELL):
+        cx = c0 + (q + 13) // 9 - 1
+        cy = c1 + ((q + 13) // 3) % 3 - 1
+        cz = c2 + (q + 13) % 3 - 1
+        bk = _bucket(cx, cy, cz, table_size)
+        b0 = bucket_start[bk]
+        end = bucket_start[bk + 1]
+        mixed = False
+        if end > b0:                                 # (an empty bucket's other arrays are not read)
+            mixed = bucket_mixed[bk]
+            if not mixed and (bucket_cell[bk, 0] != cx or bucket_cell[bk, 1] != cy or bucket_cell[bk, 2] != cz):
+                end = b0
+            else:
+                for k in range(7):
+                    boxes[q, k] = bucket_box[bk, k]
+        ranges[q, 0] = b0
+        ranges[q, 1] = end
+        ranges[q, 2] = 1 if mixed else 0
+
+
 @njit(cache=True)
-def candidate_pairs(s_idx, s_pos, s_x, s_v, s_mid, s_rho, s_cell, bucket_start, table_size, cell, rho_max, window,
-                    reach, ring_ptr, ring_nbr, pair_i, pair_j):
-    """One pass over the sorted particles: each unordered pair of listed non-neighbours whose predicted paths
-    come within reach, found once from the half shell of 13 neighbour cells plus its own cell (a neighbour
-    cell farther from the particle than its largest possible partner distance is skipped). Returns the number
-    of pairs, or -1 when pair_i/pair_j are too small (the caller grows them and calls again)."""
-    cap = pair_i.shape[0]
-    total = 0
-    gap = np.zeros((3, 3))                       # per axis: squared distance to the cell below / own / above
-    for i in range(s_pos.shape[0]):             # in particle order: mesh neighbours share their cells' data
-        a = s_pos[i]
-        if a < 0:
-            continue
-        r_far = (reach + s_rho[a] + rho_max) * SLACK
-        for k in range(3):
-            lo = s_mid[a, k] - s_cell[a, k] * cell
-            hi = (s_cell[a, k] + 1) * cell - s_mid[a, k]
-            ok = lo >= 0.0 and hi >= 0.0 and lo <= cell and hi <= cell     # else a clamped cell: no skipping
-            gap[k, 0] = lo * lo if ok else 0.0
-            gap[k, 1] = 0.0
-            gap[k, 2] = hi * hi if ok else 0.0
-        for q in range(13, 27):                  # offsets (q//9-1, q//3%3-1, q%3-1): own cell, then the 13 above
-            ox = q // 9 - 1
-            oy = (q // 3) % 3 - 1
-            oz = q % 3 - 1
-            if gap[0, ox + 1] + gap[1, oy + 1] + gap[2, oz + 1] >= r_far * r_far:
+def candidate_rows(a0, a1, s_idx, s_pos, x_build, v_build, s_mid, s_cell, bucket_start, bucket_cell, bucket_mixed,
+                   bucket_box, table_size, window, reach, ring_ptr, ring_nbr, found, n_found):
+    """Per sorted particle a in a0..a1-1 (a row each, no shared writes: any split of the particles among
+    threads gives the same rows): its partners b > a in its own cell and all in the 13 cells above whose
+    predicted paths come within reach, not mesh neighbours, as particle indices in found[a, :] (n_found[a] of
+    them; more than the row holds are counted, not stored). A bucket whose box is farther than its farthest
+    possible partner (by its largest half-sweep) is skipped; the mid-window distance filter runs branch-free
+    over blocks of a bucket."""
+    width = found.shape[1]
+    mark = np.full(s_pos.shape[0], -1, dtype=np.int64)    # mark[b] == a: b is a mesh neighbour of a
+    buf = np.empty(BLOCK, dtype=np.int64)
+    ranges = np.empty((HALF_SHELL, 3), dtype=np.int64)
+    boxes = np.empty((HALF_SHELL, 7))
+    pc0 = pc1 = pc2 = 0
+    have = False
+    for a in range(a0, a1):
+        i = s_idx[a]
+        for r in range(ring_ptr[i], ring_ptr[i + 1]):
+            sp = s_pos[ring_nbr[r]]
+            if sp >= 0:
+                mark[sp] = a
+        c0 = s_cell[a, 0]
+        c1 = s_cell[a, 1]
+        c2 = s_cell[a, 2]
+        if not (have and c0 == pc0 and c1 == pc1 and c2 == pc2):        # sorted: a cell's particles in a run
+            _shell_ranges(c0, c1, c2, bucket_start, bucket_cell, bucket_mixed, bucket_box, table_size, ranges,
+                          boxes)
+            pc0, pc1, pc2 = c0, c1, c2
+            have = True
+        p0 = s_mid[a, 0]
+        p1 = s_mid[a, 1]
+        p2 = s_mid[a, 2]
+        ra = reach + s_mid[a, 3]
+        count = 0
+        for q in range(HALF_SHELL):
+            b0 = a + 1 if q == 0 else ranges[q, 0]
+            end = ranges[q, 1]
+            if b0 >= end:
                 continue
-            cx = s_cell[a, 0] + ox
-            cy = s_cell[a, 1] + oy
-            cz = s_cell[a, 2] + oz
-            bk = ((cx * P1) ^ (cy * P2) ^ (cz * P3)) & (table_size - 1)
-            first = a + 1 if q == 13 else bucket_start[bk]
-            for b in range(first, bucket_start[bk + 1]):
-                if s_cell[b, 0] != cx or s_cell[b, 1] != cy or s_cell[b, 2] != cz:
-                    continue
-                if not _swept_close(s_x, s_v, s_mid, s_rho, a, b, window, reach):
-                    continue
-                j = s_idx[b]
-                neighbour = False
-                for k in range(ring_ptr[i], ring_ptr[i + 1]):
-                    if ring_nbr[k] == j:
-                        neighbour = True
-                        break
-                if neighbour:
-                    continue
-                if total >= cap:
-                    return -1
-                pair_i[total] = i
-                pair_j[total] = j
-                total += 1
+            gx = max(boxes[q, 0] - p0, p0 - boxes[q, 3], 0.0)         # (a lower bound on every mx below)
+            gy = max(boxes[q, 1] - p1, p1 - boxes[q, 4], 0.0)
+            gz = max(boxes[q, 2] - p2, p2 - boxes[q, 5], 0.0)
+            if gx * gx + gy * gy + gz * gz >= ((ra + boxes[q, 6]) * SLACK) ** 2:
+                continue
+            ox = (q + 13) // 9 - 1
+            oy = ((q + 13) // 3) % 3 - 1
+            oz = (q + 13) % 3 - 1
+            mixed = ranges[q, 2] != 0
+            while b0 < end:
+                stop = min(end, b0 + BLOCK)
+                k = 0
+                for b in range(b0, stop):             # cheap reject: mid-window distance beyond reach + sweeps
+                    ub = np.uint64(b)                     # (unsigned: no wrap-around checks on the indices)
+                    mx = p0 - s_mid[ub, 0]
+                    my = p1 - s_mid[ub, 1]
+                    mz = p2 - s_mid[ub, 2]
+                    bound = (ra + s_mid[ub, 3]) * SLACK
+                    buf[np.uint64(k)] = b
+                    k += (mx * mx + my * my + mz * mz < bound * bound) & (mark[ub] != a)
+                b0 = stop
+                for t in range(k):
+                    b = buf[t]
+                    if mixed and (s_cell[b, 0] != c0 + ox or s_cell[b, 1] != c1 + oy or
+                                  s_cell[b, 2] != c2 + oz):
+                        continue
+                    j = s_idx[b]
+                    if not _paths_close(x_build, v_build, i, j, window, reach):
+                        continue
+                    if count < width:
+                        found[a, count] = j
+                    count += 1
+        n_found[a] = count
+
+
+@njit(cache=True, parallel=True)
+def candidate_rows_parallel(m, n_chunks, s_idx, s_pos, x_build, v_build, s_mid, s_cell, bucket_start, bucket_cell,
+                            bucket_mixed, bucket_box, table_size, window, reach, ring_ptr, ring_nbr, found, n_found):
+    """candidate_rows over the m sorted particles in n_chunks ranges, in parallel."""
+    for ch in prange(n_chunks):
+        candidate_rows(ch * m // n_chunks, (ch + 1) * m // n_chunks, s_idx, s_pos, x_build, v_build, s_mid, s_cell,
+                       bucket_start, bucket_cell, bucket_mixed, bucket_box, table_size, window, reach, ring_ptr,
+                       ring_nbr, found, n_found)
+
+
+@njit(cache=True)
+def rows_to_pairs(m, s_idx, found, n_found, pair_i, pair_j):
+    """The rows of candidate_rows as pairs (i, j), in sorted order. Returns their number; -1 when a row
+    overflowed, -2 - number when pair_i/pair_j are too small (the caller grows them and calls again)."""
+    total = 0
+    for a in range(m):
+        if n_found[a] > found.shape[1]:
+            return -1
+        total += n_found[a]
+    if total > pair_i.shape[0]:
+        return -2 - total
+    p = 0
+    for a in range(m):
+        for c in range(n_found[a]):
+            pair_i[p] = s_idx[a]
+            pair_j[p] = found[a, c]
+            p += 1
     return total
 
 
@@ -320,21 +428,15 @@ def _tip_push(x, v, mass, i, c, cv, r, omega_sq, damping, forces, impact):
 
 
 @njit(cache=True)
-def substep_scan(x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check, film_of_vertex, film_state,
-                 bubble, left, left_v, left_r, right, right_v, right_r, ground_on, ground_z, omega_sq, damping,
-                 lambda_col, forces, impact, burst, box):
-    """One pass per substep: resets impact and burst requests, adds the obstacle contacts (wand spheres of
-    radius > 0 touch bubbles only, the ground plane z = ground_z everything free), and with check returns the
-    squared diagonal of the bounding box (out: box = lo, hi) of the deviations x − (x_build + v_build·s); inf
-    when a live particle is missing from the list."""
-    tips = False
-    if left_r > 0.0 or right_r > 0.0:
-        for k in range(film_state.shape[0]):
-            tips = tips or film_state[k] == bubble
+def _scan_range(start, end, x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check, film_of_vertex,
+                film_state, bubble, tips, left, left_v, left_r, right, right_v, right_r, ground_on, ground_z, omega_sq,
+                damping, lambda_col, forces, impact, burst, part, ch):
+    """substep_scan over particles start..end-1; part[ch] = the deviations' lo, hi and the stale count."""
     lo0 = lo1 = lo2 = np.inf
     hi0 = hi1 = hi2 = -np.inf
-    stale = False
-    for i in range(x.shape[0]):
+    stale = 0
+    for k in range(end - start):
+        i = np.uint64(start + k)                     # (unsigned: no wrap-around checks on every index)
         impact[i] = 0.0
         burst[i] = False
         if not alive[i]:
@@ -344,14 +446,14 @@ def substep_scan(x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check
                 e0 = x[i, 0] - x_build[i, 0] - s * v_build[i, 0]
                 e1 = x[i, 1] - x_build[i, 1] - s * v_build[i, 1]
                 e2 = x[i, 2] - x_build[i, 2] - s * v_build[i, 2]
-                lo0 = min(lo0, e0)
+                lo0 = min(lo0, e0)                       # (a NaN component is ignored: min(lo, nan) = lo)
                 hi0 = max(hi0, e0)
                 lo1 = min(lo1, e1)
                 hi1 = max(hi1, e1)
                 lo2 = min(lo2, e2)
                 hi2 = max(hi2, e2)
             elif math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2]):
-                stale = True
+                stale += 1
         if not inv_mass[i] > 0.0:
             continue
         if tips and film_state[film_of_vertex[i]] == bubble:
@@ -366,17 +468,78 @@ def substep_scan(x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check
                 impact[i] = -vn
         if impact[i] > 0.0:
             burst[i] = impact[i] > lambda_col
-    box[0] = lo0
-    box[1] = lo1
-    box[2] = lo2
-    box[3] = hi0
-    box[4] = hi1
-    box[5] = hi2
+    part[ch, 0] = lo0
+    part[ch, 1] = lo1
+    part[ch, 2] = lo2
+    part[ch, 3] = hi0
+    part[ch, 4] = hi1
+    part[ch, 5] = hi2
+    part[ch, 6] = stale
+
+
+@njit(cache=True)
+def _tips_touch(film_state, bubble, left_r, right_r):
+    """Whether the wand spheres touch anything: some radius > 0 and some film a bubble."""
+    tips = False
+    if left_r > 0.0 or right_r > 0.0:
+        for k in range(film_state.shape[0]):
+            tips = tips or film_state[k] == bubble
+    return tips
+
+
+@njit(cache=True)
+def _scan_result(part, check, box):
+    """Combine the ranges' deviation boxes (min/max: exact in any order) into box; the spread substep_scan
+    returns."""
+    for k in range(6):
+        box[k] = part[0, k]
+    stale = part[0, 6]
+    for ch in range(1, part.shape[0]):
+        for k in range(3):
+            box[k] = min(box[k], part[ch, k])
+            box[k + 3] = max(box[k + 3], part[ch, k + 3])
+        stale += part[ch, 6]
     if stale:
         return np.inf
-    if not check or lo0 > hi0:
+    if not check or box[0] > box[3]:
         return 0.0
-    return (hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2
+    return (box[3] - box[0]) ** 2 + (box[4] - box[1]) ** 2 + (box[5] - box[2]) ** 2
+
+
+@njit(cache=True)
+def substep_scan(n_chunks, x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check, film_of_vertex,
+                 film_state, bubble, left, left_v, left_r, right, right_v, right_r, ground_on, ground_z, omega_sq,
+                 damping, lambda_col, forces, impact, burst, box):
+    """One pass per substep: resets impact and burst requests, adds the obstacle contacts (wand spheres of
+    radius > 0 touch bubbles only, the ground plane z = ground_z everything free), and with check returns the
+    squared diagonal of the bounding box (out: box = lo, hi) of the deviations x − (x_build + v_build·s); inf
+    when a live particle is missing from the list. Over n_chunks ranges of particles, one after the other
+    (substep_scan_parallel: at once; the same results for any split)."""
+    tips = _tips_touch(film_state, bubble, left_r, right_r)
+    n = x.shape[0]
+    n_chunks = max(1, min(n_chunks, n))
+    part = np.empty((n_chunks, 7))
+    for ch in range(n_chunks):
+        _scan_range(ch * n // n_chunks, (ch + 1) * n // n_chunks, x, v, mass, inv_mass, alive, x_build, v_build,
+                    listed, s, check, film_of_vertex, film_state, bubble, tips, left, left_v, left_r, right, right_v,
+                    right_r, ground_on, ground_z, omega_sq, damping, lambda_col, forces, impact, burst, part, ch)
+    return _scan_result(part, check, box)
+
+
+@njit(cache=True, parallel=True)
+def substep_scan_parallel(n_chunks, x, v, mass, inv_mass, alive, x_build, v_build, listed, s, check, film_of_vertex,
+                          film_state, bubble, left, left_v, left_r, right, right_v, right_r, ground_on, ground_z,
+                          omega_sq, damping, lambda_col, forces, impact, burst, box):
+    """substep_scan with its n_chunks ranges in parallel."""
+    tips = _tips_touch(film_state, bubble, left_r, right_r)
+    n = x.shape[0]
+    n_chunks = max(1, min(n_chunks, n))
+    part = np.empty((n_chunks, 7))
+    for ch in prange(n_chunks):
+        _scan_range(ch * n // n_chunks, (ch + 1) * n // n_chunks, x, v, mass, inv_mass, alive, x_build, v_build,
+                    listed, s, check, film_of_vertex, film_state, bubble, tips, left, left_v, left_r, right, right_v,
+                    right_r, ground_on, ground_z, omega_sq, damping, lambda_col, forces, impact, burst, part, ch)
+    return _scan_result(part, check, box)
 
 
 @njit(cache=True)
@@ -459,7 +622,8 @@ class CollisionsEffect(EffectBase):
 
     # workspace only `_build` reads, rebuilt by every build: a deep copy (the simulator's guard checkpoint,
     # every frame) shares it instead of copying ~1 MB per frame
-    _SCRATCH = frozenset({"_bucket_start", "_s_idx", "_s_pos", "_s_x", "_s_v", "_s_mid", "_s_rho", "_s_cell", "_rho",
+    _SCRATCH = frozenset({"_bucket_start", "_bucket_cell", "_bucket_mixed", "_bucket_box", "_bucket", "_cells",
+                          "_s_idx", "_s_pos", "_s_mid", "_s_cell", "_rho", "_found", "_n_found",
                           "_pair_i", "_pair_j", "_degree"})
 
     def __deepcopy__(self, memo: dict[int, Any]) -> CollisionsEffect:
@@ -478,14 +642,18 @@ class CollisionsEffect(EffectBase):
         # a cell holds >= 2 particles of a film (its size is >= 1.5 rest lengths): n buckets, half full at most
         self._table = 1 << max(4, int(math.ceil(math.log2(max(n, 2)))))
         self._bucket_start = np.zeros(self._table + 1, dtype=np.int32)
-        self._s_idx = np.zeros(n, dtype=np.int64)            # the listed particles in hash order, and their
+        self._bucket_cell = np.zeros((self._table, 3), dtype=np.int32)     # a bucket's cell, or several
+        self._bucket_mixed = np.zeros(self._table, dtype=bool)
+        self._bucket_box = np.zeros((self._table, 7))        # a bucket's box of mid-window positions, sweep
+        self._bucket = np.zeros(n, dtype=np.int64)           # per particle: its bucket and grid cell
+        self._cells = np.zeros((n, 3), dtype=np.int32)
+        self._s_idx = np.zeros(n, dtype=np.int64)            # the listed particles in hash order (and back)
         self._s_pos = np.zeros(n, dtype=np.int64)
-        self._s_x = np.zeros((n, 3))                         # predictions and cells (contiguous per bucket)
-        self._s_v = np.zeros((n, 3))
-        self._s_mid = np.zeros((n, 3))
-        self._s_rho = np.zeros(n)
+        self._s_mid = np.zeros((n, 4))                       # in hash order: mid-window position, half-sweep
         self._rho = np.zeros(n)
         self._s_cell = np.zeros((n, 3), dtype=np.int32)
+        self._found = np.zeros((n, ROW_WIDTH), dtype=np.int64)   # per sorted particle: its partners (rows)
+        self._n_found = np.zeros(n, dtype=np.int64)
         self._pair_i = np.zeros(max(n // 4, 16), dtype=np.int64)
         self._pair_j = np.zeros_like(self._pair_i)
         self._n_pairs = 0
@@ -534,17 +702,10 @@ class CollisionsEffect(EffectBase):
         half_sweep = predict(state.x, velocity, state.alive, window, SWEEP_CAP * reach, SPEED_LIMIT, self._x_build,
                              self._v_build, self._rho, self._listed)
         cell = (reach + 2.0 * half_sweep) * SLACK
-        build_hash(self._x_build, self._v_build, self._rho, self._listed, 0.5 * window, cell, self._table,
-                   self._bucket_start, self._s_idx, self._s_pos, self._s_x, self._s_v, self._s_mid, self._s_rho,
-                   self._s_cell)
-        while True:
-            n_pairs = candidate_pairs(self._s_idx, self._s_pos, self._s_x, self._s_v, self._s_mid, self._s_rho,
-                                      self._s_cell, self._bucket_start, self._table, cell, half_sweep, window, reach,
-                                      model.ring_ptr, model.ring_nbr, self._pair_i, self._pair_j)
-            if n_pairs >= 0:
-                break
-            self._pair_i = np.zeros(2 * self._pair_i.shape[0], dtype=np.int64)
-            self._pair_j = np.zeros_like(self._pair_i)
+        m = int(build_hash(self._x_build, self._v_build, self._rho, self._listed, 0.5 * window, cell, self._table,
+                           self._bucket, self._cells, self._bucket_start, self._bucket_cell, self._bucket_mixed,
+                           self._bucket_box, self._s_idx, self._s_pos, self._s_mid, self._s_cell))
+        n_pairs = self._find_pairs(model, m, window, reach)
         if self._cand.shape[0] < 2 * n_pairs:
             self._cand = np.zeros(2 * self._pair_i.shape[0], dtype=np.int64)
         self._n_pairs = int(n_pairs)
@@ -554,6 +715,28 @@ class CollisionsEffect(EffectBase):
         self._since_build = 0.0
         self._built = True
         self.list_builds += 1
+
+    def _find_pairs(self, model: Model, m: int, window: float, reach: float) -> int:
+        """The candidate pairs of the m sorted particles into _pair_i/_pair_j (grown when they or a row
+        overflow); returns their number."""
+        threads = numba.get_num_threads()
+        while True:
+            args = (self._s_idx, self._s_pos, self._x_build, self._v_build, self._s_mid, self._s_cell,
+                    self._bucket_start, self._bucket_cell, self._bucket_mixed, self._bucket_box, self._table, window,
+                    reach, model.ring_ptr, model.ring_nbr, self._found, self._n_found)
+            if threads > 1 and m >= PARALLEL_MIN:
+                candidate_rows_parallel(m, min(m, CHUNKS_PER_THREAD * threads), *args)
+            else:
+                candidate_rows(0, m, *args)
+            n_pairs = int(rows_to_pairs(m, self._s_idx, self._found, self._n_found, self._pair_i, self._pair_j))
+            if n_pairs >= 0:
+                return n_pairs
+            if n_pairs == -1:                                 # a row overflowed: widen the rows to the longest
+                width = max(2 * self._found.shape[1], int(self._n_found[:m].max()))
+                self._found = np.zeros((self._found.shape[0], width), dtype=np.int64)
+            else:
+                self._pair_i = np.zeros(max(-2 - n_pairs, 2 * self._pair_i.shape[0]), dtype=np.int64)
+                self._pair_j = np.zeros_like(self._pair_i)
 
     def _list_valid(self, state: State, spread_sq: float, s: float) -> bool:
         """Whether no two deviations from the prediction can differ by more than the skin (so no contact
@@ -576,12 +759,13 @@ class CollisionsEffect(EffectBase):
         left_r = p.wand_radius if c.left_tracked else 0.0
         right_r = p.wand_radius if c.right_tracked else 0.0
         s = min(self._since_build, self._window)
-        spread_sq = substep_scan(state.x, state.v, model.mass, model.inv_mass, state.alive, self._x_build,
-                                 self._v_build, self._listed, s, self_on and self._built, model.film_of_vertex,
-                                 state.film_state, BUBBLE, _vec(c.left), _vec(c.left_velocity), left_r,
-                                 _vec(c.right), _vec(c.right_velocity), right_r, p.ground, self.ground_z, w2, damping,
-                                 p.lambda_col, forces, self.impact, state.rows("burst_request", model.n_particles),
-                                 self._box)
+        threads = numba.get_num_threads()
+        scan = substep_scan_parallel if threads > 1 and model.n_particles >= SCAN_PARALLEL_MIN else substep_scan
+        spread_sq = scan(threads, state.x, state.v, model.mass, model.inv_mass, state.alive, self._x_build,
+                         self._v_build, self._listed, s, self_on and self._built, model.film_of_vertex,
+                         state.film_state, BUBBLE, _vec(c.left), _vec(c.left_velocity), left_r, _vec(c.right),
+                         _vec(c.right_velocity), right_r, p.ground, self.ground_z, w2, damping, p.lambda_col, forces,
+                         self.impact, state.rows("burst_request", model.n_particles), self._box)
         if self_on:
             if not self._built or not self._list_valid(state, spread_sq, s):
                 self._build(model, state, max(self._frame_dt - self._since_frame, 0.0), state.v)

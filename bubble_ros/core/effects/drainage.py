@@ -19,7 +19,7 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from bubble_ros.core.effects.base import EffectBase
 from bubble_ros.core.geometry import vertex_area_vectors
@@ -51,19 +51,20 @@ class Params:
         check_fields(self, "drainage")
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def choose_outflow(x, water, thickness, ring_ptr, ring_nbr, alive, g, law_lubrication, paper_rate, lub_coeff,
-                   h, target, out):
+                   h, target, out):  # pragma: no cover - numba
     """Per vertex: target = most gravity-aligned live neighbour (Eq. 14, lowest index on ties, -1 if none), out = volume
-    sent."""
+    sent (a prange over vertices, each writing its own entries: the same bits on any thread count)."""
     gn = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-    for i in range(x.shape[0]):
+    for i in prange(x.shape[0]):
         target[i] = -1
         out[i] = 0.0
         if not alive[i] or water[i] <= 0.0 or thickness[i] <= 0.0:
             continue
         best = 0.0
         best_len = 1.0
+        best_j = -1
         for k in range(ring_ptr[i], ring_ptr[i + 1]):
             j = ring_nbr[k]
             if not alive[j]:
@@ -71,16 +72,20 @@ def choose_outflow(x, water, thickness, ring_ptr, ring_nbr, alive, g, law_lubric
             dx = x[j, 0] - x[i, 0]
             dy = x[j, 1] - x[i, 1]
             dz = x[j, 2] - x[i, 2]
+            along = dx * g[0] + dy * g[1] + dz * g[2]
+            if not along > 0.0:         # uphill or level: its d <= 0 never beats best >= 0
+                continue
             length = math.sqrt(dx * dx + dy * dy + dz * dz)
             if length <= 0.0:
                 continue
-            d = (dx * g[0] + dy * g[1] + dz * g[2]) / (length * gn)
+            d = along / (length * gn)
             if d > best:
                 best = d
                 best_len = length
-                target[i] = j
-        if target[i] < 0:
+                best_j = j
+        if best_j < 0:
             continue
+        target[i] = best_j
         e = thickness[i]
         if law_lubrication:
             rate = lub_coeff * best * e * e / best_len       # ρ g d e² / (3 μ l), 1/s
@@ -89,20 +94,30 @@ def choose_outflow(x, water, thickness, ring_ptr, ring_nbr, alive, g, law_lubric
         out[i] = water[i] * (1.0 - math.exp(-rate * h))
 
 
-@njit(cache=True)
-def gather_water(water, thickness, ring_ptr, ring_nbr, target, out, new_water, new_thickness):
-    """new_water_j = water_j − out_j + Σ_{i ∈ ring(j), target_i = j} out_i; thickness scaled by the same ratio."""
-    for j in range(water.shape[0]):
-        w = water[j] - out[j]
+@njit(cache=True, parallel=True)
+def gather_water(water, thickness, ring_ptr, ring_nbr, target, out, new_water, new_thickness,
+                 received):  # pragma: no cover - numba
+    """new_water_j = water_j − out_j + Σ_{i ∈ ring(j), target_i = j} out_i; thickness scaled by the same ratio;
+    received_j: j was dry and got water. Returns how many did. new_water/new_thickness may be water/thickness
+    themselves (entry j reads only its own old values); a prange, one write per particle."""
+    count = 0
+    for j in prange(water.shape[0]):
+        w0 = water[j]
+        w = w0 - out[j]
         for k in range(ring_ptr[j], ring_ptr[j + 1]):
             i = ring_nbr[k]
             if target[i] == j:
                 w += out[i]
         new_water[j] = w
-        if water[j] > 0.0:
-            new_thickness[j] = thickness[j] * (w / water[j])
+        if w0 > 0.0:
+            new_thickness[j] = thickness[j] * (w / w0)
         else:
             new_thickness[j] = thickness[j]
+        dry_filled = w0 <= 0.0 and w > 0.0
+        received[j] = dry_filled
+        if dry_filled:
+            count += 1
+    return count
 
 
 class DrainageEffect(EffectBase):
@@ -119,8 +134,7 @@ class DrainageEffect(EffectBase):
         n = model.n_particles
         self._target = np.empty(n, dtype=np.int32)
         self._out = np.empty(n)
-        self._water = np.empty(n)
-        self._thickness = np.empty(n)
+        self._received = np.empty(n, dtype=np.bool_)
         self._area_vec = np.empty((n, 3))
         self._area = np.empty(n)
 
@@ -138,16 +152,14 @@ class DrainageEffect(EffectBase):
         lub_coeff = LIQUID_DENSITY * float(np.linalg.norm(self.g)) / (3.0 * p.viscosity)
         choose_outflow(state.x, state.water, state.thickness, model.ring_ptr, model.ring_nbr, state.alive, self.g,
                        lub, paper_rate, lub_coeff, h, self._target, self._out)
-        gather_water(state.water, state.thickness, model.ring_ptr, model.ring_nbr, self._target, self._out,
-                     self._water, self._thickness)
-        received = (state.water <= 0.0) & (self._water > 0.0)
-        state.water[:] = self._water
-        state.thickness[:] = self._thickness
-        if received.any():       # a dry particle got water: thickness from its barycentric area
+        filled = gather_water(state.water, state.thickness, model.ring_ptr, model.ring_nbr, self._target, self._out,
+                              state.water, state.thickness, self._received)           # in place
+        if filled:       # a dry particle got water: thickness from its barycentric area
             vertex_area_vectors(state.x, model.triangles, model.vt_ptr, model.vt_tri, state.alive,
                                 self._area_vec, self._area)
-            ok = received & (self._area > 0.0)
+            ok = self._received & (self._area > 0.0)
             state.thickness[ok] = state.water[ok] / self._area[ok]
+
 
 def build(params: Mapping[str, Any] | Params, model: Model, physics: Physics | None = None) -> DrainageEffect:
     """Build the drainage effect from scene parameters (see Params) and the shared physics (g)."""

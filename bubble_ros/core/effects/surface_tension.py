@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit, prange
 
 from bubble_ros.core.effects.base import EffectBase
-from bubble_ros.core.integrate import SpringJacobian
+from bubble_ros.core.integrate import SpringJacobian, SubstepRun, glide, relaxed_velocity
 from bubble_ros.core.model import Control, Model, State
 from bubble_ros.core.params import Physics, check_fields, effect_params, ranged
 from bubble_ros.core.spectral import power_lambda_max, start_vector
@@ -132,10 +132,11 @@ SPRING_TERMS = 6      # per spring: dx, dy, dz (x_j − x_i, i < j), 1/l, l − 
 
 
 @njit(cache=True, parallel=True)
-def spring_terms(x, v, spring_i, spring_j, rest, kd, terms):  # pragma: no cover - numba
-    """Each spring's square root and division once (spring_i < spring_j), for `gather_film_forces`; a
-    collapsed spring gets zero terms (no force, as `_ring_force` skips it)."""
-    for s in prange(spring_i.shape[0]):
+def spring_terms_range(x, v, spring_i, spring_j, rest, kd, terms, first, last):  # pragma: no cover - numba
+    """Each spring's square root and division once (spring_i < spring_j) for springs first..last-1, for
+    `gather_film_forces`; a collapsed spring gets zero terms (no force, as `_ring_force` skips it)."""
+    for k in prange(last - first):
+        s = first + k
         i = spring_i[s]
         j = spring_j[s]
         dx = x[j, 0] - x[i, 0]
@@ -143,8 +144,8 @@ def spring_terms(x, v, spring_i, spring_j, rest, kd, terms):  # pragma: no cover
         dz = x[j, 2] - x[i, 2]
         l2 = dx * dx + dy * dy + dz * dz
         if l2 <= 0.0:
-            for k in range(SPRING_TERMS):
-                terms[s, k] = 0.0
+            for c in range(SPRING_TERMS):
+                terms[s, c] = 0.0
             continue
         length = np.sqrt(l2)
         inv = 1.0 / length
@@ -156,6 +157,33 @@ def spring_terms(x, v, spring_i, spring_j, rest, kd, terms):  # pragma: no cover
         terms[s, 5] = kd * (((v[j, 0] - v[i, 0]) * dx + (v[j, 1] - v[i, 1]) * dy + (v[j, 2] - v[i, 2]) * dz) * inv)
 
 
+@njit(cache=True)
+def spring_terms(x, v, spring_i, spring_j, rest, kd, terms):  # pragma: no cover - numba
+    """spring_terms_range over every spring."""
+    spring_terms_range(x, v, spring_i, spring_j, rest, kd, terms, 0, spring_i.shape[0])
+
+
+@njit(cache=True, inline="always")
+def _gathered_force(i, ring_ptr, ring_nbr, ring_spring, terms, Ei):  # pragma: no cover - numba
+    """Σ_j (E_i (l − l0) + kd (v_j − v_i)·u) (x_j − x_i)/l over the one-ring of i, from the spring terms
+    (x_i − x_j is exactly −(x_j − x_i), so each spring's terms serve both ends)."""
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    for p in range(ring_ptr[i], ring_ptr[i + 1]):
+        s = ring_spring[p]
+        c = (Ei * terms[s, 4] + terms[s, 5]) * terms[s, 3]
+        if i < ring_nbr[p]:
+            fx += c * terms[s, 0]
+            fy += c * terms[s, 1]
+            fz += c * terms[s, 2]
+        else:
+            fx -= c * terms[s, 0]
+            fy -= c * terms[s, 1]
+            fz -= c * terms[s, 2]
+    return fx, fy, fz
+
+
 @njit(cache=True, parallel=True)
 def gather_film_forces(ring_ptr, ring_nbr, ring_spring, terms, thickness, film_age, film_of_vertex, w_E, lifetime,
                        f):  # pragma: no cover - numba
@@ -163,20 +191,7 @@ def gather_film_forces(ring_ptr, ring_nbr, ring_spring, terms, thickness, film_a
     thickness_i and its film's age: the same bits as `_ring_force` (x_i − x_j is exactly −(x_j − x_i))."""
     for i in prange(ring_ptr.shape[0] - 1):
         Ei = _elasticity_one(thickness[i], film_age[film_of_vertex[i]] < lifetime, w_E)
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        for p in range(ring_ptr[i], ring_ptr[i + 1]):
-            s = ring_spring[p]
-            c = (Ei * terms[s, 4] + terms[s, 5]) * terms[s, 3]
-            if i < ring_nbr[p]:
-                fx += c * terms[s, 0]
-                fy += c * terms[s, 1]
-                fz += c * terms[s, 2]
-            else:
-                fx -= c * terms[s, 0]
-                fy -= c * terms[s, 1]
-                fz -= c * terms[s, 2]
+        fx, fy, fz = _gathered_force(i, ring_ptr, ring_nbr, ring_spring, terms, Ei)
         f[i, 0] += fx
         f[i, 1] += fy
         f[i, 2] += fz
@@ -194,16 +209,74 @@ def film_spring_forces(x: np.ndarray, v: np.ndarray, model: Model, rest: np.ndar
 
 
 @njit(cache=True, parallel=True)
-def spring_omega_sq(x, ring_ptr, ring_nbr, ring_rest, E, inv_mass):  # pragma: no cover - numba
-    """Block-Gershgorin bound max_i inv_m_i (λ_max(K_ii) + Σ_j ‖K_ij‖) of the spring stiffness.
+def gather_kick_drift(ring_ptr, ring_nbr, ring_spring, terms, thickness, film_age, film_of_vertex, w_E, lifetime,
+                      frame_forces, inv_mass, h, x, v, relax_on, target, normal, quadratic, active, decay, first,
+                      last):  # pragma: no cover - numba
+    """`gather_film_forces` into the frame-constant forces, then `integrate.relaxed_euler` of the same particle in
+    the same pass (the gather reads only the spring terms, so x and v can change under it), for particles
+    first..last-1: the same bits as f = frame_forces; gather_film_forces; relaxed_euler (symplectic_euler when
+    relax_on is False)."""
+    for k in prange(last - first):
+        i = first + k
+        w = inv_mass[i]
+        if w == 0.0:
+            continue
+        Ei = _elasticity_one(thickness[i], film_age[film_of_vertex[i]] < lifetime, w_E)
+        fx, fy, fz = _gathered_force(i, ring_ptr, ring_nbr, ring_spring, terms, Ei)
+        vx = v[i, 0]
+        vy = v[i, 1]
+        vz = v[i, 2]
+        if relax_on and active[i]:
+            vx, vy, vz = relaxed_velocity(vx, vy, vz, target[i, 0], target[i, 1], target[i, 2], normal[i, 0],
+                                          normal[i, 1], normal[i, 2], quadratic[i], h, decay)
+        vx += h * w * (frame_forces[i, 0] + fx)
+        vy += h * w * (frame_forces[i, 1] + fy)
+        vz += h * w * (frame_forces[i, 2] + fz)
+        v[i, 0] = vx
+        v[i, 1] = vy
+        v[i, 2] = vz
+        x[i, 0] += h * vx
+        x[i, 1] += h * vy
+        x[i, 2] += h * vz
 
-    K_ij = −E_i (u uᵀ + g (I − u uᵀ)) per spring (axial and geometric, g = (l − l0)/l capped), ‖K_ij‖ =
-    E_i max(1, |g|), and K_ii = −Σ_j K_ij, whose largest eigenvalue is bounded by its largest absolute row sum
-    instead of by Σ_j ‖K_ij‖: a flat valence-6 star gives 3–4E + 6E instead of 12E (Feingold–Varga)."""
+
+@njit(cache=True)
+def film_substeps(n, h, decay, x, v, frame_forces, inv_mass, spring_i, spring_j, rest, kd, terms, ring_ptr,
+                  ring_nbr, ring_spring, thickness, film_age, film_of_vertex, w_E, lifetime, relax_on, target, normal,
+                  quadratic, active, boundary, boundary_start, boundary_target, vertex_offsets, spring_offsets,
+                  boundary_offsets):  # pragma: no cover - numba
+    """Each part's n[k] substeps of h[k] (parts: vertex_offsets, spring_offsets and boundary_offsets ranges, no
+    spring across two) of springs + frame forces + relaxed semi-implicit Euler (decay[k] per substep) + the
+    kinematic glide, in one call: two parallel passes per substep and no Python between them. With one part it
+    gives the same bits as advance_frame's loop."""
+    for part in range(n.shape[0]):
+        v0, v1 = vertex_offsets[part], vertex_offsets[part + 1]
+        s0, s1 = spring_offsets[part], spring_offsets[part + 1]
+        b0, b1 = boundary_offsets[part], boundary_offsets[part + 1]
+        steps = n[part]
+        for step in range(1, steps + 1):
+            spring_terms_range(x, v, spring_i, spring_j, rest, kd, terms, s0, s1)
+            gather_kick_drift(ring_ptr, ring_nbr, ring_spring, terms, thickness, film_age, film_of_vertex, w_E,
+                              lifetime, frame_forces, inv_mass, h[part], x, v, relax_on, target, normal, quadratic,
+                              active, decay[part], v0, v1)
+            glide(x, boundary[b0:b1], boundary_start[b0:b1], boundary_target[b0:b1], step / steps)
+
+
+@njit(cache=True, parallel=True)
+def spring_bound_rows(x, ring_ptr, ring_nbr, ring_rest, E, inv_mass, plain, scaled):  # pragma: no cover - numba
+    """The two block-Gershgorin rows of each particle (spring_omega_sq): `plain` d_i (λ(L_ii) + Σ_j ‖C_ij‖) and
+    `scaled` d_i λ(L_ii) + Σ_j √(d_i d_j) ‖C_ij‖, d_i = E_i inv_m_i (0 for kinematic particles)."""
     n = x.shape[0]
-    row = np.zeros(n)
+    d = np.empty(n)
     for i in prange(n):
+        d[i] = E[i] * inv_mass[i]
+    for i in prange(n):
+        plain[i] = 0.0
+        scaled[i] = 0.0
+        if d[i] == 0.0:
+            continue
         off = 0.0
+        off_scaled = 0.0
         a00 = 0.0
         a01 = 0.0
         a02 = 0.0
@@ -218,7 +291,9 @@ def spring_omega_sq(x, ring_ptr, ring_nbr, ring_rest, E, inv_mass):  # pragma: n
             length = np.sqrt(dx * dx + dy * dy + dz * dz)
             inv = 1.0 / max(length, 1e-300)
             g = min(max((length - ring_rest[p]) * inv, -MAX_GEOMETRIC), MAX_GEOMETRIC)    # signed: the exact block
-            off += max(1.0, abs(g))
+            norm = max(1.0, abs(g))
+            off += norm
+            off_scaled += np.sqrt(d[j]) * norm
             ux = dx * inv                    # a collapsed spring has u = 0: its block is g I, g capped
             uy = dy * inv
             uz = dz * inv
@@ -229,10 +304,32 @@ def spring_omega_sq(x, ring_ptr, ring_nbr, ring_rest, E, inv_mass):  # pragma: n
             a11 += g + c * uy * uy
             a12 += c * uy * uz
             a22 += g + c * uz * uz
-        # λ_max(K_ii) ≤ the block's largest absolute row sum (Gershgorin inside the 3×3 block: no trigonometry)
-        diag = max(abs(a00) + abs(a01) + abs(a02), abs(a01) + abs(a11) + abs(a12), abs(a02) + abs(a12) + abs(a22))
-        row[i] = inv_mass[i] * E[i] * (min(diag, off) + off)
-    return row.max() if n > 0 else 0.0
+        # λ_max(L_ii) ≤ the block's largest absolute row sum (Gershgorin inside the 3×3 block: no trigonometry)
+        diag = min(max(abs(a00) + abs(a01) + abs(a02), abs(a01) + abs(a11) + abs(a12),
+                       abs(a02) + abs(a12) + abs(a22)), off)
+        plain[i] = d[i] * (diag + off)
+        scaled[i] = d[i] * diag + np.sqrt(d[i]) * off_scaled
+
+
+@njit(cache=True)
+def spring_omega_sq(x, ring_ptr, ring_nbr, ring_rest, E, inv_mass):  # pragma: no cover - numba
+    """Block-Gershgorin bound of λ_max(M⁻¹K) of the springs, the smaller of two true upper bounds.
+
+    K_ij = −E_i C_ij per spring, C_ij = u uᵀ + g (I − u uᵀ) (axial and geometric, g = (l − l0)/l capped, signed:
+    the exact block), ‖C_ij‖ = max(1, |g|), and K_ii = E_i Σ_j C_ij, whose largest eigenvalue is bounded by its
+    largest absolute row sum (Feingold–Varga: a flat valence-6 star gives 3–4E + 6E instead of 12E). With
+    d_i = E_i inv_m_i, M⁻¹K = D L has the eigenvalues of the symmetric D^½ L D^½, so the rows are
+    d_i λ(L_ii) + Σ_j √(d_i d_j) ‖C_ij‖: a light or thick vertex among ordinary ones (a seam sliver) no longer
+    counts its neighbours at its own d, and a kinematic neighbour (d_j = 0, not part of the free system) adds
+    nothing. The unscaled rows d_i (λ(L_ii) + Σ_j ‖C_ij‖) are the other bound; the smaller maximum is used
+    (each is a Gershgorin bound of one matrix; a row-wise minimum would not be)."""
+    n = x.shape[0]
+    if n == 0:
+        return 0.0
+    plain = np.empty(n)
+    scaled = np.empty(n)
+    spring_bound_rows(x, ring_ptr, ring_nbr, ring_rest, E, inv_mass, plain, scaled)
+    return min(plain.max(), scaled.max())
 
 
 @njit(cache=True)
@@ -305,6 +402,35 @@ class SurfaceTension(EffectBase):
         film_spring_forces(state.x, state.v, model, self.spring_rest, state.thickness, state.film_age, p.w_E,
                            p.marangoni_lifetime, p.kd, self._terms, forces)
 
+    def run_substeps(self, model: Model, state: State, run: SubstepRun) -> bool:
+        """All of the frame's substeps in one kernel call (film_substeps), part by part; with one part the same
+        bits as advance_frame's loop."""
+        p = self.params
+        r = run.relaxation
+        empty3, empty1 = np.zeros((0, 3)), np.zeros(0)
+        film_substeps(run.n, run.h, run.decay, state.x, state.v, run.frame_forces, model.inv_mass, model.spring_i,
+                      model.spring_j, self.spring_rest, p.kd, self._terms, model.ring_ptr, model.ring_nbr,
+                      model.ring_spring, state.thickness, state.film_age, model.film_of_vertex, p.w_E,
+                      p.marangoni_lifetime, r is not None, empty3 if r is None else r.target,
+                      empty3 if r is None else r.normal, empty1 if r is None else r.quadratic,
+                      np.zeros(0, np.bool_) if r is None else r.active, run.boundary, run.boundary_start,
+                      run.boundary_target, run.vertex_offsets, run.spring_offsets, run.boundary_offsets)
+        return True
+
+    def film_bounds(self, model: Model, state: State) -> tuple[np.ndarray, np.ndarray] | None:
+        """(ω², damping rate) of each film's springs alone: omega_sq_bound's and damping_rate's bounds taken over
+        one film's particles (films share no spring). None with the power bound (its estimate is global)."""
+        offsets = model.film_offsets
+        if self.params.bound is not BoundMethod.GERSHGORIN or np.any(offsets[1:] <= offsets[:-1]):
+            return None
+        E = self.elasticity_of(model, state)
+        plain, scaled = np.empty(model.n_particles), np.empty(model.n_particles)
+        spring_bound_rows(state.x, model.ring_ptr, model.ring_nbr, self.ring_rest, E, model.inv_mass, plain, scaled)
+        starts = offsets[:-1]
+        omega_sq = np.minimum(np.maximum.reduceat(plain, starts), np.maximum.reduceat(scaled, starts))
+        rate = 2.0 * self.params.kd * np.diff(model.ring_ptr) * model.inv_mass
+        return omega_sq, np.maximum.reduceat(rate, starts)
+
     def omega_sq_bound(self, model: Model, state: State) -> float:
         """ω² of the springs: Gershgorin (axial + geometric), or min(Gershgorin, margin × power estimate)."""
         E = self.elasticity_of(model, state)
@@ -334,6 +460,14 @@ class SurfaceTension(EffectBase):
                    gershgorin / p.power_floor)
         self._last_used = min(gershgorin, used)
         return self._last_used
+
+    def omega_sq_rows(self, model: Model, state: State) -> np.ndarray:
+        """The scaled block-Gershgorin row of each particle (spring_bound_rows) for this model's rest lengths."""
+        E = self.elasticity_of(model, state)
+        plain, scaled = np.empty(model.n_particles), np.empty(model.n_particles)
+        spring_bound_rows(state.x, model.ring_ptr, model.ring_nbr, model.ring_rest * self.params.rest_fraction, E,
+                          model.inv_mass, plain, scaled)
+        return scaled
 
     def damping_rate(self, model: Model, state: State) -> float:
         """Gershgorin bound of the spring-damping rate (1/s)."""
