@@ -1,4 +1,4 @@
-"""bubble_demo says how fast the simulator stepped: simulated seconds per second of stepping, frames skipped."""
+"""bubble_demo says how fast the simulator stepped: simulated seconds per second of stepping, frames jumped over."""
 from __future__ import annotations
 
 import re
@@ -10,7 +10,8 @@ from bubble_ros.apps import bubble_demo
 
 def test_stepping_summary_gives_the_real_time_factor_and_the_skipped_frames():
     assert bubble_demo.stepping_summary(3.0, 1.5, 0) == ("stepped 3.00 simulated s in 1.50 s of stepping "
-                                                         "(2.00× real time), 0 frames skipped to keep up")
+                                                         "(2.00× real time), 0 frames jumped over in gaps of the wand "
+                                                         "stream")
     assert "no stepping" in bubble_demo.stepping_summary(0.0, 0.0, 0)
 
 

@@ -30,10 +30,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def stepping_summary(simulated_s: float, busy_s: float, skipped_frames: int) -> str:
     """How fast the simulator stepped: simulated seconds per wall second spent stepping (> 1: faster than the
-    visitor's hand), and the frames it had to jump over to keep up."""
+    visitor's hand), and the frames the driver jumped over where the wand stream had a gap longer than its
+    catch-up (e.g. while the graph started)."""
     factor = f"{simulated_s / busy_s:.2f}× real time" if busy_s > 0.0 else "no stepping"
     return f"stepped {simulated_s:.2f} simulated s in {busy_s:.2f} s of stepping ({factor}), " \
-           f"{skipped_frames} frames skipped to keep up"
+           f"{skipped_frames} frames jumped over in gaps of the wand stream"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -795,7 +795,8 @@ def main(argv: list[str] | None = None) -> int:
     import numba
 
     threads = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(args.threads, numba.config.NUMBA_NUM_THREADS)))
+    args.threads_used = max(1, min(args.threads, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(args.threads_used)
     try:
         return _render_all(args)
     finally:
@@ -871,13 +872,14 @@ frame, kept every 0.1 s and every frame while a film bursts.
 
 
 def index_text(rows: Sequence[str], command: str, wall_s: float, simulating_s: float, load_start: str,
-               load_end: str, loaded: int = 0) -> str:
+               load_end: str, loaded: int = 0, threads: int = 1) -> str:
     """index.md: the head, one row per scene and how the pictures were made (command, time, load)."""
     kept = (f" {loaded} of the {len(rows)} runs were kept ones (`--load-runs`): simulated by an earlier run with "
             "`--save-runs`, their wall column measured then, this run only drew them.") if loaded else ""
     return (INDEX_HEAD + "\n".join(rows) + "\n\n"
             f"Made with `{command}`: {wall_s / 60.0:.1f} min wall on this machine; simulating took "
-            f"{simulating_s / 60.0:.1f} min (the sum of the wall column), one numba thread; load average "
+            f"{simulating_s / 60.0:.1f} min (the sum of the wall column), "
+            f"{'one numba thread' if threads == 1 else f'{threads} numba threads'}; load average "
             f"{load_start} at the start and {load_end} at the end.{kept}\n")
 
 
@@ -972,7 +974,7 @@ def _render_all(args: argparse.Namespace) -> int:
     if everything and rows:
         index = args.out / "index.md"
         index.write_text(index_text(rows, args.command, time.perf_counter() - started, simulating, load_start,
-                                    _load(), loaded))
+                                    _load(), loaded, threads=args.threads_used))
         print(f"index: {index}")
     print(f"render_scenes: {len(names) - failures}/{len(names)} scenes in {time.perf_counter() - started:.1f} s wall")
     return 1 if failures else 0
