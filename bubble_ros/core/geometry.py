@@ -35,6 +35,18 @@ def _mixed_area(cross: float, dot_p: float, dot_q: float, dot_r: float, lpq: flo
     return (lpr * dot_q / cross + lpq * dot_r / cross) / 8.0
 
 
+@njit(cache=True, inline="always")
+def _corner_terms(pq0, pq1, pq2, pr0, pr1, pr2, qr0, qr1, qr2, lpq, lpr):  # pragma: no cover - numba
+    """Corner p of a triangle from its own edge vectors pq, pr, qr (q, r the next corners): its mixed-area share
+    and the normal pq × pr."""
+    n0 = pq1 * pr2 - pq2 * pr1
+    n1 = pq2 * pr0 - pq0 * pr2
+    n2 = pq0 * pr1 - pq1 * pr0
+    area = _mixed_area(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), pq0 * pr0 + pq1 * pr1 + pq2 * pr2,
+                       -(pq0 * qr0 + pq1 * qr1 + pq2 * qr2), pr0 * qr0 + pr1 * qr1 + pr2 * qr2, lpq, lpr)
+    return area, n0, n1, n2
+
+
 @njit(cache=True, parallel=True)
 def triangle_terms(x, triangles, corner_area, tri_normal, tri_volume):  # pragma: no cover - numba
     """Per triangle (a, b, c): each corner's mixed-area share (corner_area (T,3)), the area-weighted normal
@@ -65,30 +77,12 @@ def triangle_terms(x, triangles, corner_area, tri_normal, tri_volume):  # pragma
         lab = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
         lbc = bc0 * bc0 + bc1 * bc1 + bc2 * bc2
         lca = ac0 * ac0 + ac1 * ac1 + ac2 * ac2
-        # corner a: pq = ab, pr = ac, qr = bc
-        na0 = ab1 * ac2 - ab2 * ac1
-        na1 = ab2 * ac0 - ab0 * ac2
-        na2 = ab0 * ac1 - ab1 * ac0
-        corner_area[t, 0] = _mixed_area(np.sqrt(na0 * na0 + na1 * na1 + na2 * na2),
-                                        ab0 * ac0 + ab1 * ac1 + ab2 * ac2,
-                                        -(ab0 * bc0 + ab1 * bc1 + ab2 * bc2),
-                                        ac0 * bc0 + ac1 * bc1 + ac2 * bc2, lab, lca)
-        # corner b: pq = bc, pr = ba, qr = ca
-        nb0 = bc1 * ba2 - bc2 * ba1
-        nb1 = bc2 * ba0 - bc0 * ba2
-        nb2 = bc0 * ba1 - bc1 * ba0
-        corner_area[t, 1] = _mixed_area(np.sqrt(nb0 * nb0 + nb1 * nb1 + nb2 * nb2),
-                                        bc0 * ba0 + bc1 * ba1 + bc2 * ba2,
-                                        -(bc0 * ca0 + bc1 * ca1 + bc2 * ca2),
-                                        ba0 * ca0 + ba1 * ca1 + ba2 * ca2, lbc, lab)
-        # corner c: pq = ca, pr = cb, qr = ab
-        nc0 = ca1 * cb2 - ca2 * cb1
-        nc1 = ca2 * cb0 - ca0 * cb2
-        nc2 = ca0 * cb1 - ca1 * cb0
-        corner_area[t, 2] = _mixed_area(np.sqrt(nc0 * nc0 + nc1 * nc1 + nc2 * nc2),
-                                        ca0 * cb0 + ca1 * cb1 + ca2 * cb2,
-                                        -(ca0 * ab0 + ca1 * ab1 + ca2 * ab2),
-                                        cb0 * ab0 + cb1 * ab1 + cb2 * ab2, lca, lbc)
+        area_a, na0, na1, na2 = _corner_terms(ab0, ab1, ab2, ac0, ac1, ac2, bc0, bc1, bc2, lab, lca)   # pq ab, pr ac
+        area_b = _corner_terms(bc0, bc1, bc2, ba0, ba1, ba2, ca0, ca1, ca2, lbc, lab)[0]              # pq bc, pr ba
+        area_c = _corner_terms(ca0, ca1, ca2, cb0, cb1, cb2, ab0, ab1, ab2, lca, lbc)[0]              # pq ca, pr cb
+        corner_area[t, 0] = area_a
+        corner_area[t, 1] = area_b
+        corner_area[t, 2] = area_c
         tri_normal[t, 0] = na0
         tri_normal[t, 1] = na1
         tri_normal[t, 2] = na2

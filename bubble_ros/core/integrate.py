@@ -474,17 +474,12 @@ def film_parts_plan(model: Model, state: State, effect: Any, frame_dt: float, op
     films_b = model.film_of_vertex[model.boundary] if boundary_used else np.zeros(0, np.int64)
     if films_b.shape[0] > 1 and np.any(films_b[1:] < films_b[:-1]):
         return None
-    refine = max(int(options.refine), 1)
     omega_sq, damping = bounds
     n = np.zeros(model.n_films, np.int64)
     h = np.zeros(model.n_films)
     required, clamped = 0, False
     for k in range(model.n_films):
-        plan = substep_plan(frame_dt, float(omega_sq[k]), float(damping[k]), options.safety,
-                            options.max_substeps * refine)
-        n[k], h[k] = max(int(plan.n), 1) * refine, float(plan.h) / refine
-        if plan.clamped:
-            h[k] = min(h[k], max_stable_step(float(omega_sq[k]), float(damping[k]), options.safety))
+        n[k], h[k], plan = refined_plan(frame_dt, float(omega_sq[k]), float(damping[k]), options)
         required, clamped = max(required, plan.required), clamped or plan.clamped
     report = FrameReport(int(n.max()), clamped, float(omega_sq.max()), float(damping.max()), 0, required)
     return PartPlan(n, h, offsets, np.searchsorted(si, offsets).astype(np.int64),
@@ -520,13 +515,21 @@ def frame_plan(model: Model, state: State, effects: Sequence[Any], frame_dt: flo
     stiff = [e for e in effects if e.per_substep]
     omega_sq = float(sum(e.omega_sq_bound(model, state) for e in stiff))
     damping = float(sum(e.damping_rate(model, state) for e in stiff))
+    n, h, plan = refined_plan(frame_dt, omega_sq, damping, options)
+    return n, h, plan, omega_sq, damping
+
+
+def refined_plan(frame_dt: float, omega_sq: float, damping: float,
+                 options: FrameOptions) -> tuple[int, float, SubstepPlan]:
+    """(n, h, plan) for one bound: the plan × refine (the guard's redo). When the bound asks for more than
+    max_substeps, the stable step is kept and the film lags this frame (n·h < frame_dt of film time; kinematic
+    particles still reach their target)."""
+    refine = max(int(options.refine), 1)
     plan = substep_plan(frame_dt, omega_sq, damping, options.safety, options.max_substeps * refine)
     n, h = max(int(plan.n), 1) * refine, float(plan.h) / refine
     if plan.clamped:
-        # The bound asks for more than max_substeps: keep the stable step and let the film lag this frame
-        # (n·h < frame_dt of film time; kinematic particles still reach their target).
         h = min(h, max_stable_step(omega_sq, damping, options.safety))
-    return n, h, plan, omega_sq, damping
+    return n, h, plan
 
 
 def advance_frame(model: Model, state: State, control: Control, effects: Sequence[Any], frame_dt: float,
